@@ -1,0 +1,148 @@
+"""The environment contract and spaces.
+
+An env is a stateless object holding only *static* structure (shapes, map size); everything
+that may change between runs without recompiling lives in a frozen ``EnvParams`` pytree, and
+everything that changes during an episode lives in an ``EnvState`` pytree. ``reset`` and
+``step`` are pure functions of their arguments, so they can be jitted, vmapped and scanned.
+
+``terminated`` (goal, collision) and ``truncated`` (time limit) are kept apart: learners
+bootstrap through truncation and not through termination.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+TState = TypeVar("TState")
+TParams = TypeVar("TParams")
+
+
+class Space(ABC):
+    """A JAX-side space: ``sample(key)`` and ``contains(x)`` work inside jit."""
+
+    @abstractmethod
+    def sample(self, key: jax.Array) -> Any: ...
+
+    @abstractmethod
+    def contains(self, x: Any) -> jax.Array: ...
+
+
+@dataclass(frozen=True)
+class Discrete(Space):
+    """Integers ``0 .. n-1``."""
+
+    n: int
+    shape: tuple[int, ...] = ()
+    dtype: Any = jnp.int32
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        return jax.random.randint(key, self.shape, 0, self.n, dtype=self.dtype)
+
+    def contains(self, x: Any) -> jax.Array:
+        x = jnp.asarray(x)
+        return jnp.logical_and(x >= 0, x < self.n).all()
+
+
+@dataclass(frozen=True)
+class Box(Space):
+    """A box ``[low, high]`` of the given shape (bounds broadcast)."""
+
+    low: Any
+    high: Any
+    shape: tuple[int, ...]
+    dtype: Any = jnp.float32
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        low = jnp.broadcast_to(jnp.asarray(self.low, jnp.float32), self.shape)
+        high = jnp.broadcast_to(jnp.asarray(self.high, jnp.float32), self.shape)
+        x = jax.random.uniform(key, self.shape, minval=low, maxval=high)
+        return x.astype(self.dtype)
+
+    def contains(self, x: Any) -> jax.Array:
+        x = jnp.asarray(x)
+        ok = jnp.logical_and(x >= self.low, x <= self.high).all()
+        return jnp.logical_and(ok, x.shape == self.shape)
+
+
+@dataclass(frozen=True)
+class Dict(Space):
+    """A mapping of named sub-spaces (for goal-conditioned observations)."""
+
+    spaces: dict[str, Space]
+
+    def sample(self, key: jax.Array) -> dict[str, Any]:
+        keys = jax.random.split(key, len(self.spaces))
+        return {k: s.sample(kk) for (k, s), kk in zip(self.spaces.items(), keys, strict=True)}
+
+    def contains(self, x: Any) -> jax.Array:
+        return jnp.all(jnp.stack([s.contains(x[k]) for k, s in self.spaces.items()]))
+
+
+def to_gym_space(space: Space):
+    """Convert a rovernav space into the equivalent ``gymnasium.spaces`` object."""
+    import gymnasium as gym
+
+    if isinstance(space, Discrete):
+        return gym.spaces.Discrete(space.n)
+    if isinstance(space, Box):
+        dtype = np.dtype(space.dtype)
+        low = np.broadcast_to(np.asarray(space.low, dtype), space.shape).copy()
+        high = np.broadcast_to(np.asarray(space.high, dtype), space.shape).copy()
+        return gym.spaces.Box(low=low, high=high, shape=space.shape, dtype=dtype)
+    if isinstance(space, Dict):
+        return gym.spaces.Dict({k: to_gym_space(s) for k, s in space.spaces.items()})
+    raise TypeError(f"cannot convert space {space!r} to a Gymnasium space")
+
+
+class Env(ABC, Generic[TState, TParams]):
+    """Base class of every rovernav world (the gymnax 1.0 shape).
+
+    Subclasses implement ``reset_env`` / ``step_env`` and the spaces. ``step`` returns the
+    raw step; auto-reset is a wrapper (``rovernav.envs.wrappers.AutoReset``) so that the
+    final observation of an episode is never lost.
+    """
+
+    #: Name used in ids and reports.
+    name: str = "env"
+
+    @property
+    @abstractmethod
+    def default_params(self) -> TParams: ...
+
+    def reset(self, key: jax.Array, params: TParams | None = None) -> tuple[Any, TState]:
+        params = self.default_params if params is None else params
+        return self.reset_env(key, params)
+
+    def step(
+        self, key: jax.Array, state: TState, action: Any, params: TParams | None = None
+    ) -> tuple[Any, TState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+        params = self.default_params if params is None else params
+        return self.step_env(key, state, action, params)
+
+    @abstractmethod
+    def reset_env(self, key: jax.Array, params: TParams) -> tuple[Any, TState]: ...
+
+    @abstractmethod
+    def step_env(
+        self, key: jax.Array, state: TState, action: Any, params: TParams
+    ) -> tuple[Any, TState, jax.Array, jax.Array, jax.Array, dict[str, Any]]: ...
+
+    @abstractmethod
+    def observation_space(self, params: TParams) -> Space: ...
+
+    @abstractmethod
+    def action_space(self, params: TParams) -> Space: ...
+
+    @abstractmethod
+    def max_episode_steps(self, params: TParams) -> int:
+        """Upper bound on episode length (used to size HER look-ahead and evaluation)."""
+
+    @abstractmethod
+    def render(self, state: TState, params: TParams) -> np.ndarray:
+        """An ``(H, W, 3)`` uint8 picture of one (unbatched) state."""

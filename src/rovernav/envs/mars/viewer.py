@@ -1,0 +1,82 @@
+"""Pictures and animations of Mars episodes (numpy only, no display needed)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+SAND = np.array([222, 170, 120], np.uint8)
+ROCK = np.array([92, 52, 36], np.uint8)
+GOAL = np.array([40, 170, 70], np.uint8)
+ROVER = np.array([30, 90, 220], np.uint8)
+PATH = np.array([250, 230, 90], np.uint8)
+WINDOW = np.array([255, 255, 255], np.uint8)
+VISITED = np.array([150, 150, 150], np.uint8)
+
+
+def render_state(
+    env,
+    state,
+    obstacles: np.ndarray,
+    path: Sequence[Sequence[int]] | None = None,
+    cell: int = 16,
+    goals: np.ndarray | None = None,
+    visited: np.ndarray | None = None,
+) -> np.ndarray:
+    """RGB ``(H * cell, W * cell, 3)`` picture of one unbatched state.
+
+    ``obstacles`` is the bool ``(H, W)`` map (``env.obstacles(state, params)``). Shows the map, the path taken so far (``path``: list of (row, col)), the rover, the goal
+    (or ``goals``, with ``visited`` ones greyed) and the outline of the rover's local window.
+    """
+    r = env.r
+    grid = np.asarray(obstacles, bool)
+    img = np.where(grid[..., None], ROCK, SAND).astype(np.uint8)
+    if path is not None:
+        for row, col in path:
+            img[int(row), int(col)] = PATH
+    goal_list = np.asarray(state.goal).reshape(-1, 2) if goals is None else np.asarray(goals)
+    for i, (row, col) in enumerate(goal_list):
+        seen = visited is not None and bool(np.asarray(visited)[i])
+        img[int(row), int(col)] = VISITED if seen else GOAL
+    pr, pc = (int(v) for v in np.asarray(state.pos))
+    img[pr, pc] = ROVER
+    big = np.kron(img, np.ones((cell, cell, 1), np.uint8))
+    # Local window outline (clipped to the map).
+    top, left = (pr - r) * cell, (pc - r) * cell
+    bottom, right = (pr + r + 1) * cell - 1, (pc + r + 1) * cell - 1
+    h, w = big.shape[:2]
+    t, b = max(top, 0), min(bottom, h - 1)
+    lft, rgt = max(left, 0), min(right, w - 1)
+    if top >= 0:
+        big[t, lft : rgt + 1] = WINDOW
+    if bottom < h:
+        big[b, lft : rgt + 1] = WINDOW
+    if left >= 0:
+        big[t : b + 1, lft] = WINDOW
+    if right < w:
+        big[t : b + 1, rgt] = WINDOW
+    # Grid lines.
+    big[::cell, :, :] = (big[::cell, :, :] * 0.85).astype(np.uint8)
+    big[:, ::cell, :] = (big[:, ::cell, :] * 0.85).astype(np.uint8)
+    return big
+
+
+def write_png(frame: np.ndarray, path: str | Path) -> Path:
+    import imageio.v3 as iio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, frame)
+    return path
+
+
+def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0) -> Path:
+    """Write ``frames`` (same shape) as a looping GIF."""
+    import imageio.v2 as imageio
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
+    return path

@@ -1,0 +1,169 @@
+"""Composable wrappers over the functional env contract.
+
+* ``AutoReset``: resets a finished episode inside ``step`` and keeps the final observation
+  in ``info["final_obs"]`` so learners can bootstrap truncated episodes correctly.
+* ``VmapEnv``: a batch of copies sharing one ``params``; ``reset`` takes one key and splits.
+* ``EpisodeStats``: running return and length, reported on the step that ends an episode.
+* ``FlattenGoal``: the flat-vector view of a goal-dict env (``env.goal_input``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from rovernav.envs.core import Box, Env
+
+
+class Wrapper(Env):
+    """Forwards everything to ``self.env``; subclasses override what they change."""
+
+    def __init__(self, env: Env):
+        self.env = env
+        self.name = env.name
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called when normal lookup fails: expose the inner env's extras (goal_input,
+        # compute_reward, height, ...).
+        if name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    @property
+    def default_params(self):
+        return self.env.default_params
+
+    def reset_env(self, key, params):
+        return self.env.reset_env(key, params)
+
+    def step_env(self, key, state, action, params):
+        return self.env.step_env(key, state, action, params)
+
+    def observation_space(self, params):
+        return self.env.observation_space(params)
+
+    def action_space(self, params):
+        return self.env.action_space(params)
+
+    def max_episode_steps(self, params) -> int:
+        return self.env.max_episode_steps(params)
+
+    def render(self, state, params):
+        return self.env.render(state, params)
+
+
+def _where_tree(cond, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(cond, x, y), a, b)
+
+
+class AutoReset(Wrapper):
+    """Reset finished episodes inside ``step``.
+
+    The returned observation is the first of the new episode; ``info["final_obs"]`` holds
+    the last observation of the finished one (equal to the returned one when not done).
+    Reset is computed every step and selected, which keeps ``step`` branch-free under
+    ``vmap``; keep ``reset`` cheap (the Mars env's scene bank does).
+    """
+
+    def step_env(self, key, state, action, params):
+        if getattr(self.env, "stochastic_step", True):
+            k_step, k_reset = jax.random.split(key)
+        else:
+            # The env's step ignores its key, so the reset may use it: one hash less per
+            # copy and step, a visible share of a cheap step's cost.
+            k_step = k_reset = key
+        obs, state_st, reward, terminated, truncated, info = self.env.step_env(
+            k_step, state, action, params
+        )
+        done = jnp.logical_or(terminated, truncated)
+        obs_re, state_re = self.env.reset_env(k_reset, params)
+        info = dict(info)
+        info["final_obs"] = obs
+        return (
+            _where_tree(done, obs_re, obs),
+            _where_tree(done, state_re, state_st),
+            reward,
+            terminated,
+            truncated,
+            info,
+        )
+
+
+@struct.dataclass
+class StatsState:
+    env_state: Any  # the wrapped env's state
+    episode_return: jax.Array  # float32 (): return of the running episode
+    episode_length: jax.Array  # int32 (): steps of the running episode
+
+
+class EpisodeStats(Wrapper):
+    """Adds ``episode_return``/``episode_length`` of the finished episode to ``info``.
+
+    Wrap *inside* ``AutoReset`` (``AutoReset(EpisodeStats(env))``) or outside it; outside,
+    the counters restart when ``terminated | truncated``.
+    """
+
+    def reset_env(self, key, params):
+        obs, s = self.env.reset_env(key, params)
+        return obs, StatsState(s, jnp.float32(0.0), jnp.int32(0))
+
+    def step_env(self, key, state, action, params):
+        obs, s, reward, terminated, truncated, info = self.env.step_env(
+            key, state.env_state, action, params
+        )
+        ret = state.episode_return + reward
+        length = state.episode_length + 1
+        done = jnp.logical_or(terminated, truncated)
+        info = dict(info)
+        info["episode_return"] = ret
+        info["episode_length"] = length
+        new = StatsState(s, jnp.where(done, 0.0, ret), jnp.where(done, 0, length))
+        return obs, new, reward, terminated, truncated, info
+
+    def render(self, state, params):
+        return self.env.render(state.env_state, params)
+
+
+class VmapEnv(Wrapper):
+    """``num_envs`` copies; ``reset(key)`` splits the key, ``step`` takes batched actions."""
+
+    def __init__(self, env: Env, num_envs: int):
+        super().__init__(env)
+        self.num_envs = int(num_envs)
+
+    def reset_env(self, key, params):
+        keys = jax.random.split(key, self.num_envs)
+        return jax.vmap(self.env.reset_env, in_axes=(0, None))(keys, params)
+
+    def step_env(self, key, state, action, params):
+        keys = jax.random.split(key, self.num_envs)
+        return jax.vmap(self.env.step_env, in_axes=(0, 0, 0, None))(keys, state, action, params)
+
+    def render(self, state, params):
+        return self.env.render(jax.tree.map(lambda x: x[0], state), params)
+
+
+class FlattenGoal(Wrapper):
+    """Flat ``Box`` observations ``env.goal_input(obs_dict)`` for a goal-dict env."""
+
+    def _flat(self, obs):
+        return self.env.goal_input(obs)
+
+    def reset_env(self, key, params):
+        obs, s = self.env.reset_env(key, params)
+        return self._flat(obs), s
+
+    def step_env(self, key, state, action, params):
+        obs, s, r, term, trunc, info = self.env.step_env(key, state, action, params)
+        if "final_obs" in info:
+            info = dict(info)
+            info["final_obs"] = self._flat(info["final_obs"])
+        return self._flat(obs), s, r, term, trunc, info
+
+    def observation_space(self, params):
+        spaces = self.env.observation_space(params).spaces
+        n = spaces["observation"].shape[0] + spaces["desired_goal"].shape[0]
+        return Box(-1.0, 1.0, (n,), jnp.float32)
