@@ -13,9 +13,17 @@ Action Space
 Observation Space
     A goal dict (the form HER needs):
 
-    * ``observation``: uint8 ``(window * window,)``, the occupancy window centred on the
-      rover, row-major, 1 = obstacle, out-of-map cells count as obstacles. (uint8, not
-      float32: a quarter of the bytes per step; networks cast it.)
+    * ``observation``: uint8 ``(2 * window * window,)``: the occupancy window centred on
+      the rover (row-major, 1 = obstacle, out-of-map cells count as obstacles), then the
+      trail window (1 = a cell of the window the rover has stood on since it came into
+      view; cells that leave the window are forgotten). uint8, not float32: a quarter of
+      the bytes per step; networks cast it.
+
+      The trail is the rover's own odometry, not a prior map. Without it the policy is a
+      memoryless map from (window, goal offset) to action and loops in concave obstacle
+      pockets: DQN-HER plateaued at 88 % training / 86 % greedy success on 10x10 with the
+      occupancy window alone (timeouts were the whole remainder), whatever the network
+      width (128 or 256) or budget (200k or 300k steps).
     * ``achieved_goal``: float32 ``(2,)``, the rover's cell (row, col), in ``[0, (H-1, W-1)]``.
     * ``desired_goal``: float32 ``(2,)``, the goal cell (row, col).
 
@@ -23,8 +31,12 @@ Observation Space
     ``[window, (goal - rover) / (H, W)]``; learners use the same function.
 
 Rewards
-    Sparse, the HER convention: 0 on reaching the goal, -1 on every other step, -1 on a
-    collision (``params.reward_*``). ``info["reward_terms"]`` carries the terms.
+    Sparse, the HER convention: 0 on reaching the goal, -1 on every other step, and
+    ``-(H + W)`` on a collision (``params.reward_*``). ``info["reward_terms"]`` carries the
+    terms. REFERENCE.md proposed -1 for a collision; with -1 per step that makes crashing at
+    once the best policy (it ends the episode cheaper than any path), and DQN learns
+    exactly that (100 % collisions in our first run). ``-(H + W)``, the return of a
+    full-length timeout, makes a collision never better than running out of time.
 
 Starting State
     A uniform free cell; the goal is a free cell whose BFS path length from the start is in
@@ -38,8 +50,9 @@ Episode End
 
 Arguments
     ``height``, ``width``: map size (static). ``window``: side of the local view, 3 or 5
-    (static, default 5; each cell's window is precomputed as a 32-bit mask, see below). ``n_actions``: 4 or 8 (static). Runtime values are in
-    ``MarsParams``.
+    (static, default 5; each cell's window is precomputed as a 32-bit mask). ``trail``:
+    trail window on or off (static, default on). ``n_actions``: 4 or 8 (static).
+    Runtime values are in ``MarsParams``.
 
 Version History
     v0: first release.
@@ -102,6 +115,7 @@ class MarsState:
     goal: jax.Array  # int32 (2,): goal cell (row, col)
     start: jax.Array  # int32 (2,): start cell (row, col)
     t: jax.Array  # int32 (): steps taken this episode
+    trail: jax.Array  # uint32 (): trail-window bitmask, same bit layout as the window
     shortest: jax.Array  # int32 (): BFS path length start -> goal (for SPL)
 
 
@@ -129,7 +143,14 @@ class MarsEnv(Env[MarsState, MarsParams]):
     #: ``step`` uses no randomness (``AutoReset`` may reuse its key for the reset).
     stochastic_step = False
 
-    def __init__(self, height: int = 10, width: int = 10, window: int = 5, n_actions: int = 4):
+    def __init__(
+        self,
+        height: int = 10,
+        width: int = 10,
+        window: int = 5,
+        n_actions: int = 4,
+        trail: bool = True,
+    ):
         if window not in (3, 5):
             raise SceneConfigError(f"window must be 3 or 5, got {window}")
         if n_actions not in (4, 8):
@@ -140,6 +161,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
         self.window = int(window)
         self.n_actions = int(n_actions)
         self.r = self.window // 2
+        self.trail = bool(trail)
         self.name = f"Mars-{height}x{width}"
         moves = MOVES[: self.n_actions]
         self._moves = jnp.asarray(moves)
@@ -149,6 +171,21 @@ class MarsEnv(Env[MarsState, MarsParams]):
         )
         self._bit_idx = jnp.arange(self.window * self.window, dtype=jnp.uint32)
         self._center_bit = jnp.uint32(self.r * self.window + self.r)
+        # The trail lives in the rover's frame: a move by (dr, dc) shifts the flat bitmask by
+        # dr * window + dc; ``_keep`` drops the bits that would wrap across a row edge.
+        w = self.window
+        shift = moves[:, 0] * w + moves[:, 1]
+        keep = []
+        for dr, dc in moves:
+            m = 0
+            for i in range(w):
+                for j in range(w):
+                    si, sj = i + dr, j + dc  # cell (i, j) after the move was (si, sj) before
+                    if 0 <= si < w and 0 <= sj < w:
+                        m |= 1 << (i * w + j)
+            keep.append(m)
+        self._shift = jnp.asarray(shift, jnp.int32)
+        self._keep = jnp.asarray(np.array(keep, np.uint32))
         self._scale = jnp.asarray([height, width], jnp.float32)
 
     # -- parameters -------------------------------------------------------------------
@@ -159,6 +196,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
             min_goal_dist=max(1, min(steps // 4, self.height + self.width - 2)),
             max_goal_dist=steps,
             max_steps=steps,
+            reward_collision=-float(steps),
         )
 
     def make_params(self, **overrides: Any) -> MarsParams:
@@ -188,7 +226,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
         hi = np.array([self.height - 1, self.width - 1], np.float32)
         return Dict(
             {
-                "observation": Box(0, 1, (self.window * self.window,), jnp.uint8),
+                "observation": Box(0, 1, (self.obs_size,), jnp.uint8),
                 "achieved_goal": Box(0.0, hi, (2,), jnp.float32),
                 "desired_goal": Box(0.0, hi, (2,), jnp.float32),
             }
@@ -242,6 +280,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
             goal=scene.goal,
             start=scene.start,
             t=jnp.int32(0),
+            trail=jnp.uint32(0),
             shortest=scene.shortest,
         )
         return self.get_obs(state, params), state
@@ -264,6 +303,16 @@ class MarsEnv(Env[MarsState, MarsParams]):
             params.reward_goal,
             jnp.where(blocked, params.reward_collision, params.reward_step),
         ).astype(jnp.float32)
+        if self.trail:
+            marked = state.trail | (jnp.uint32(1) << self._center_bit)
+            sh = self._shift[action]
+            moved = jnp.where(
+                sh >= 0,
+                jnp.right_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
+                jnp.left_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
+            )
+            trail = moved & self._keep[action]
+            state = state.replace(trail=jnp.where(blocked, state.trail, trail))
         state = state.replace(pos=pos, t=t)
         info = {
             "is_success": success,
@@ -273,8 +322,15 @@ class MarsEnv(Env[MarsState, MarsParams]):
         }
         return self.get_obs(state, params), state, reward, terminated, truncated, info
 
+    @property
+    def obs_size(self) -> int:
+        """Length of ``observation``: occupancy window, then trail window (if any)."""
+        return self.window * self.window * (2 if self.trail else 1)
+
     def get_obs(self, state: MarsState, params: MarsParams) -> dict:
         win = (self._cell_bits(state, params) >> self._bit_idx) & 1
+        if self.trail:
+            win = jnp.concatenate([win, (state.trail >> self._bit_idx) & 1])
         return {
             "observation": win.astype(jnp.uint8),
             "achieved_goal": state.pos.astype(jnp.float32),

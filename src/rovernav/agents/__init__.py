@@ -1,0 +1,1 @@
+"""Learning agents, one file per algorithm family; shared pieces in ``common``."""

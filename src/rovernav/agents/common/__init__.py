@@ -1,0 +1,1 @@
+"""Pieces every agent shares: configs, networks, replay with HER, checkpoints, driver."""

@@ -1,0 +1,109 @@
+"""Time-ordered replay for vectorised envs, with in-JAX hindsight relabelling.
+
+Storage is ``(capacity_t, num_envs, ...)``: row ``t`` holds the transitions every copy made
+at vector step ``t``. Keeping time order per copy is what HER's 'future' strategy needs: the
+episode of a sampled transition continues down its column, so the future achieved goals are
+found by looking ahead at most ``max_episode_steps`` rows (episodes never run longer), with
+no episode bookkeeping at write time.
+
+Why not flashbax: its trajectory buffer would serve the look-ahead, but it gathers whole
+sequences of every field; HER needs only the ``done`` flags and achieved goals of the
+sequence, which this buffer gathers alone (about 10x fewer bytes per sampled transition).
+For plain DQN the buffer is an ordinary uniform replay.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class ReplayState:
+    data: Any  # pytree, each leaf (capacity_t, num_envs, ...)
+    head: jax.Array  # int32 (): next row to write
+    size: jax.Array  # int32 (): rows written so far, at most capacity_t
+
+
+def init(example: Any, capacity_t: int) -> ReplayState:
+    """Empty buffer for transitions shaped like ``example`` (leaves ``(num_envs, ...)``)."""
+    data = jax.tree.map(lambda x: jnp.zeros((capacity_t, *x.shape), x.dtype), example)
+    return ReplayState(data=data, head=jnp.int32(0), size=jnp.int32(0))
+
+
+def add(buf: ReplayState, transition: Any) -> ReplayState:
+    """Write one vector step of transitions (leaves ``(num_envs, ...)``)."""
+    cap = jax.tree.leaves(buf.data)[0].shape[0]
+    data = jax.tree.map(lambda d, x: d.at[buf.head].set(x), buf.data, transition)
+    return ReplayState(data=data, head=(buf.head + 1) % cap, size=jnp.minimum(buf.size + 1, cap))
+
+
+def _dims(buf: ReplayState) -> tuple[int, int]:
+    leaf = jax.tree.leaves(buf.data)[0]
+    return leaf.shape[0], leaf.shape[1]
+
+
+def sample_indices(buf: ReplayState, key: jax.Array, batch: int) -> tuple[jax.Array, jax.Array]:
+    """Uniform ``(rows, cols)`` over the filled part of the buffer."""
+    cap, n_envs = _dims(buf)
+    k1, k2 = jax.random.split(key)
+    oldest = (buf.head - buf.size) % cap
+    rel = jax.random.randint(k1, (batch,), 0, jnp.maximum(buf.size, 1))
+    rows = (oldest + rel) % cap
+    cols = jax.random.randint(k2, (batch,), 0, n_envs)
+    return rows, cols
+
+
+def gather(buf: ReplayState, rows: jax.Array, cols: jax.Array) -> Any:
+    return jax.tree.map(lambda d: d[rows, cols], buf.data)
+
+
+def future_offsets(
+    buf: ReplayState, key: jax.Array, rows: jax.Array, cols: jax.Array, horizon: int
+) -> jax.Array:
+    """HER 'future': an offset ``f`` uniform in ``[0, end]`` per sample, where ``end`` is the
+    offset of the last transition of the sample's episode (or of the newest row written, for
+    an episode still running). ``horizon`` bounds episode length.
+
+    Needs ``buf.data["done"]`` (bool, episode ended after this transition).
+    """
+    cap, _ = _dims(buf)
+    oldest = (buf.head - buf.size) % cap
+    rel = (rows - oldest) % cap  # age rank of each sample's row
+    j = jnp.arange(horizon)
+    look_rows = (rows[:, None] + j[None, :]) % cap  # (B, horizon)
+    valid = rel[:, None] + j[None, :] < buf.size
+    done = buf.data["done"][look_rows, cols[:, None]] & valid
+    # First done at or after the sample; else the last valid row.
+    last_valid = jnp.minimum(buf.size - 1 - rel, horizon - 1)
+    first_done = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), last_valid)
+    end = jnp.minimum(first_done, last_valid)
+    u = jax.random.uniform(key, rows.shape)
+    return jnp.floor(u * (end + 1)).astype(jnp.int32)
+
+
+def her_goals(
+    buf: ReplayState,
+    key: jax.Array,
+    rows: jax.Array,
+    cols: jax.Array,
+    horizon: int,
+    future_p: float,
+    achieved_key: tuple[str, str] = ("next_obs", "achieved_goal"),
+) -> tuple[jax.Array, jax.Array]:
+    """Relabelled goals for a sampled batch and the mask of which samples were relabelled.
+
+    With probability ``future_p`` (k / (k + 1) for HER's ratio k), a sample's goal becomes
+    the goal achieved after a uniformly chosen later transition of the same episode
+    (inclusive of itself). The caller recomputes reward and termination for the new goals.
+    """
+    k_off, k_mask = jax.random.split(key)
+    cap, _ = _dims(buf)
+    off = future_offsets(buf, k_off, rows, cols, horizon)
+    ach = buf.data[achieved_key[0]][achieved_key[1]]
+    goals = ach[(rows + off) % cap, cols]
+    relabel = jax.random.uniform(k_mask, rows.shape) < future_p
+    return goals, relabel

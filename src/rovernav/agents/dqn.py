@@ -1,0 +1,358 @@
+"""DQN, DQN-SHAPE and DQN-HER (Zhou et al. 2024's single-goal baselines), in one file.
+
+* DQN: online and target Q-networks, Huber TD loss, Adam, epsilon-greedy with a linear
+  schedule 1 -> 0 (the paper's "exploration factor 1 to 0"), optional double-DQN targets.
+  Termination (goal, collision) cuts the bootstrap; truncation (time limit) does not.
+* DQN-SHAPE: the same learner on the potential-shaped reward
+  ``r + gamma * phi(s') - phi(s)`` with ``phi = -shaping_scale * |goal - rover|_1``
+  (Ng et al. 1999). phi is taken at the real next state, also after a collision: zeroing
+  it at terminals would pay a collision ``+phi(s)`` and teach crashing far from the goal.
+* DQN-HER: the same learner with hindsight relabelling, HER's 'future' strategy with
+  ``her_k = 4`` relabelled per real sample (the paper's 4:1); reward *and* termination are
+  recomputed for the new goal (a relabelled goal reached ends the episode there).
+
+Layout follows PureJaxRL: ``make_train`` returns a pure ``init(key)`` and
+``train_chunk(state) -> (state, metrics)`` (``lax.scan`` inside) that the driver vmaps over
+seeds and jits once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from rovernav.agents.common import replay
+from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.networks import MLP
+from rovernav.envs.core import Dict
+from rovernav.envs.wrappers import AutoReset, VmapEnv
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """DQN-family hyperparameters; defaults are the paper's where it gives them."""
+
+    variant: Literal["dqn", "shape", "her"] = "dqn"
+    """Which learner: plain DQN, DQN-SHAPE (potential shaping) or DQN-HER."""
+    total_steps: int = 300_000
+    """Environment steps per seed (over all parallel envs)."""
+    num_envs: int = 16
+    """Parallel environment copies per seed."""
+    buffer_size: int = 100_000
+    """Replay capacity in transitions (paper: 100,000)."""
+    batch_size: int = 128
+    """Minibatch size (paper: 128)."""
+    lr: float = 1e-3
+    """Adam learning rate (paper: 0.001)."""
+    gamma: float = 0.98
+    """Discount (paper: 0.98)."""
+    eps_start: float = 1.0
+    """Initial exploration rate (paper: 1)."""
+    eps_end: float = 0.0
+    """Final exploration rate (paper: 0)."""
+    exploration_fraction: float = 0.5
+    """Fraction of the run over which epsilon decays linearly."""
+    learning_starts: int = 2_000
+    """Environment steps collected before the first gradient step."""
+    train_freq: int = 1
+    """Vector steps (each ``num_envs`` env steps) between blocks of gradient steps."""
+    gradient_steps: int = 2
+    """Gradient steps per block."""
+    target_update_interval: int = 250
+    """Gradient steps between hard target-network copies."""
+    double_dqn: bool = False
+    """Use double-DQN targets (online argmax, target value)."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of the Q-network MLP."""
+    max_grad_norm: float = 10.0
+    """Global gradient-norm clip."""
+    her_k: int = 4
+    """HER relabelled samples per real one (paper's 4:1); only for variant 'her'."""
+    shaping_scale: float = 1.0
+    """Potential scale per cell of L1 goal distance; only for variant 'shape'."""
+    chunk_steps: int = 20_000
+    """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
+    scene_bank: int = 32_768
+    """Training scenes pre-generated per run (0: generate at every reset)."""
+
+    def validate(self) -> None:
+        positive = [
+            "total_steps",
+            "num_envs",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "target_update_interval",
+            "chunk_steps",
+        ]
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.gradient_steps < 0 or self.her_k < 0 or self.scene_bank < 0:
+            raise ConfigError("gradient_steps, her_k and scene_bank must be >= 0")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if self.lr <= 0:
+            raise ConfigError(f"lr must be > 0, got {self.lr}")
+        for name in ("eps_start", "eps_end", "exploration_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.buffer_size < self.num_envs:
+            raise ConfigError("buffer_size must be at least num_envs")
+        if any(h <= 0 for h in self.hidden):
+            raise ConfigError(f"hidden widths must be > 0, got {self.hidden}")
+
+    @property
+    def steps_per_block(self) -> int:
+        return self.num_envs * self.train_freq
+
+    @property
+    def blocks_per_chunk(self) -> int:
+        return max(1, math.ceil(self.chunk_steps / self.steps_per_block))
+
+    @property
+    def num_chunks(self) -> int:
+        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.steps_per_block)))
+
+
+#: The agent names the CLI knows and the config they start from.
+AGENTS = {
+    "dqn": DQNConfig(variant="dqn"),
+    "dqn-shape": DQNConfig(variant="shape"),
+    "dqn-her": DQNConfig(variant="her"),
+}
+
+
+@struct.dataclass
+class DQNState:
+    params: Any  # online Q-network parameters
+    target_params: Any  # target Q-network parameters
+    opt_state: Any  # optax state
+    buffer: replay.ReplayState  # replay, (capacity_t, num_envs, ...) leaves
+    env_state: Any  # batched env state (num_envs,)
+    obs: Any  # batched current observation (num_envs, ...)
+    ep_len: jax.Array  # int32 (num_envs,): steps in each running episode
+    key: jax.Array  # PRNG key
+    block: jax.Array  # int32 (): blocks done (block = train_freq vector steps)
+    updates: jax.Array  # int32 (): gradient steps done
+
+
+class DQN:
+    """Built by ``make_train``; holds the pure functions of one configured run."""
+
+    def __init__(self, config: DQNConfig, env, env_params):
+        config.validate()
+        self.cfg = config
+        self.env = env
+        self.env_params = env_params
+        obs_space = env.observation_space(env_params)
+        self.goal_env = isinstance(obs_space, Dict)
+        if config.variant in ("her", "shape") and not self.goal_env:
+            raise ConfigError(f"variant {config.variant!r} needs a goal-conditioned env")
+        self.n_actions = env.action_space(env_params).n
+        self.net = MLP(tuple(config.hidden), self.n_actions)
+        self.tx = optax.chain(
+            optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.lr)
+        )
+        self.venv = VmapEnv(AutoReset(env), config.num_envs)
+        self.horizon = env.max_episode_steps(env_params)
+        self.capacity_t = max(2, config.buffer_size // config.num_envs)
+        total_blocks = config.num_chunks * config.blocks_per_chunk
+        decay_blocks = max(1, int(config.exploration_fraction * total_blocks))
+        self.eps = optax.linear_schedule(config.eps_start, config.eps_end, decay_blocks)
+        self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)
+
+    # -- network input ------------------------------------------------------------
+    def net_input(self, obs):
+        if self.goal_env:
+            return self.env.goal_input(obs)
+        return jnp.asarray(obs, jnp.float32)
+
+    def q_values(self, params, obs):
+        return self.net.apply(params, self.net_input(obs))
+
+    def greedy_action(self, params, obs):
+        return jnp.argmax(self.q_values(params, obs), axis=-1).astype(jnp.int32)
+
+    # -- init ---------------------------------------------------------------------
+    def init(self, key: jax.Array) -> DQNState:
+        k_net, k_env, k_state = jax.random.split(key, 3)
+        obs, env_state = self.venv.reset(k_env, self.env_params)
+        params = self.net.init(k_net, self.net_input(jax.tree.map(lambda x: x[0], obs)))
+        example = self._transition(
+            obs,
+            jnp.zeros(self.cfg.num_envs, jnp.int32),
+            jnp.zeros(self.cfg.num_envs, jnp.float32),
+            jnp.zeros(self.cfg.num_envs, bool),
+            jnp.zeros(self.cfg.num_envs, bool),
+            jnp.zeros(self.cfg.num_envs, bool),
+            obs,
+        )
+        return DQNState(
+            params=params,
+            target_params=params,
+            opt_state=self.tx.init(params),
+            buffer=replay.init(example, self.capacity_t),
+            env_state=env_state,
+            obs=obs,
+            ep_len=jnp.zeros(self.cfg.num_envs, jnp.int32),
+            key=k_state,
+            block=jnp.int32(0),
+            updates=jnp.int32(0),
+        )
+
+    @staticmethod
+    def _transition(obs, action, reward, terminated, done, collision, next_obs):
+        return {
+            "obs": obs,
+            "action": action,
+            "reward": reward,
+            "terminated": terminated,
+            "done": done,
+            "collision": collision,
+            "next_obs": next_obs,
+        }
+
+    # -- acting -------------------------------------------------------------------
+    def _env_step(self, ts: DQNState, eps: jax.Array):
+        key, k_act, k_rand, k_env = jax.random.split(ts.key, 4)
+        n = self.cfg.num_envs
+        greedy = self.greedy_action(ts.params, ts.obs)
+        rand = jax.random.randint(k_rand, (n,), 0, self.n_actions)
+        explore = jax.random.uniform(k_act, (n,)) < eps
+        action = jnp.where(explore, rand, greedy)
+        obs, env_state, reward, term, trunc, info = self.venv.step(
+            k_env, ts.env_state, action, self.env_params
+        )
+        done = jnp.logical_or(term, trunc)
+        collision = info.get("is_collision", jnp.zeros(n, bool))
+        tr = self._transition(ts.obs, action, reward, term, done, collision, info["final_obs"])
+        ep_len = ts.ep_len + 1
+        stats = {
+            "episodes": done.sum(),
+            "successes": (info.get("is_success", jnp.zeros(n, bool)) & done).sum(),
+            "collisions": (collision & done).sum(),
+            "timeouts": trunc.sum(),
+            "episode_steps": jnp.where(done, ep_len, 0).sum(),
+        }
+        ts = ts.replace(
+            buffer=replay.add(ts.buffer, tr),
+            env_state=env_state,
+            obs=obs,
+            ep_len=jnp.where(done, 0, ep_len),
+            key=key,
+        )
+        return ts, stats
+
+    # -- learning -----------------------------------------------------------------
+    def _batch(self, buf: replay.ReplayState, key: jax.Array):
+        cfg = self.cfg
+        k_idx, k_her = jax.random.split(key)
+        rows, cols = replay.sample_indices(buf, k_idx, cfg.batch_size)
+        b = replay.gather(buf, rows, cols)
+        obs, nobs = b["obs"], b["next_obs"]
+        reward, term = b["reward"], b["terminated"]
+        if cfg.variant == "her":
+            goals, relabel = replay.her_goals(
+                buf, k_her, rows, cols, self.horizon, cfg.her_k / (cfg.her_k + 1)
+            )
+            g = jnp.where(relabel[:, None], goals, obs["desired_goal"])
+            obs = {**obs, "desired_goal": g}
+            nobs = {**nobs, "desired_goal": g}
+            reached = self.env.goal_reached(nobs["achieved_goal"], g) & ~b["collision"]
+            reward = self.env.compute_reward(
+                nobs["achieved_goal"], g, b["collision"], self.env_params
+            )
+            term = reached | b["collision"]
+        elif cfg.variant == "shape":
+            reward = reward + self.shaping(obs, nobs)
+        return obs, b["action"], reward, term, nobs
+
+    def shaping(self, obs, nobs) -> jax.Array:
+        """Potential-based shaping term ``gamma * phi(s') - phi(s)``."""
+
+        def phi(o):
+            d = jnp.abs(o["desired_goal"] - o["achieved_goal"]).sum(-1)
+            return -self.cfg.shaping_scale * d
+
+        return self.cfg.gamma * phi(nobs) - phi(obs)
+
+    def loss(self, params, target_params, obs, action, reward, term, nobs):
+        cfg = self.cfg
+        q_next_t = self.q_values(target_params, nobs)
+        if cfg.double_dqn:
+            a_star = jnp.argmax(self.q_values(params, nobs), axis=-1)
+            q_next = jnp.take_along_axis(q_next_t, a_star[:, None], axis=-1)[:, 0]
+        else:
+            q_next = q_next_t.max(axis=-1)
+        target = reward + cfg.gamma * (1.0 - term.astype(jnp.float32)) * q_next
+        q = jnp.take_along_axis(self.q_values(params, obs), action[:, None], axis=-1)[:, 0]
+        return optax.huber_loss(q, jax.lax.stop_gradient(target)).mean()
+
+    def _update(self, ts: DQNState, key: jax.Array):
+        batch = self._batch(ts.buffer, key)
+        loss, grads = jax.value_and_grad(self.loss)(ts.params, ts.target_params, *batch)
+        upd, opt_state = self.tx.update(grads, ts.opt_state, ts.params)
+        params = optax.apply_updates(ts.params, upd)
+        updates = ts.updates + 1
+        sync = updates % self.cfg.target_update_interval == 0
+        target = jax.tree.map(lambda t, p: jnp.where(sync, p, t), ts.target_params, params)
+        return ts.replace(
+            params=params, target_params=target, opt_state=opt_state, updates=updates
+        ), loss
+
+    # -- one block / one chunk ----------------------------------------------------
+    def _block(self, ts: DQNState, _):
+        cfg = self.cfg
+        eps = self.eps(ts.block)
+        ts, stats = jax.lax.scan(lambda s, _: self._env_step(s, eps), ts, None, cfg.train_freq)
+        stats = jax.tree.map(lambda x: x.sum(), stats)
+        learn = ts.block >= self.learn_after_blocks
+
+        def grad_step(s, k):
+            new, loss = self._update(s, k)
+            new = jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, s)
+            return new, loss
+
+        if cfg.gradient_steps > 0:
+            key, sub = jax.random.split(ts.key)
+            ts = ts.replace(key=key)
+            ts, losses = jax.lax.scan(grad_step, ts, jax.random.split(sub, cfg.gradient_steps))
+            loss = jnp.where(learn, losses.mean(), jnp.nan)
+        else:
+            loss = jnp.float32(jnp.nan)
+        stats["loss"] = loss
+        stats["epsilon"] = eps
+        return ts.replace(block=ts.block + 1), stats
+
+    def train_chunk(self, ts: DQNState):
+        """Run ``blocks_per_chunk`` blocks; metrics summed (counts) or averaged (loss)."""
+        ts, stats = jax.lax.scan(self._block, ts, None, self.cfg.blocks_per_chunk)
+        out = {k: v.sum() for k, v in stats.items() if k not in ("loss", "epsilon")}
+        out["loss"] = jnp.nanmean(stats["loss"])
+        out["epsilon"] = stats["epsilon"][-1]
+        out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
+        return ts, out
+
+    # -- the learned policy through the common contract ---------------------------
+    def policy(self):
+        from rovernav.evaluation.policy import Policy
+
+        def init(key, params):
+            return params
+
+        def act(carry, obs, env_state, key):
+            return self.greedy_action(carry, obs), carry
+
+        return Policy(name=f"dqn-{self.cfg.variant}", init=init, act=act)
+
+
+def make_train(config: DQNConfig, env, env_params) -> DQN:
+    """The configured learner; ``.init``/``.train_chunk`` are pure and vmappable."""
+    return DQN(config, env, env_params)

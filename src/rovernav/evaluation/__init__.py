@@ -1,0 +1,1 @@
+"""Rollouts of any policy, metric definitions and seed aggregation."""
