@@ -40,7 +40,7 @@ class DQNConfig:
 
     variant: Literal["dqn", "shape", "her"] = "dqn"
     """Which learner: plain DQN, DQN-SHAPE (potential shaping) or DQN-HER."""
-    total_steps: int = 300_000
+    total_steps: int = 200_000
     """Environment steps per seed (over all parallel envs)."""
     num_envs: int = 16
     """Parallel environment copies per seed."""

@@ -362,7 +362,11 @@ class MarsEnv(Env[MarsState, MarsParams]):
 
     # -- rendering --------------------------------------------------------------------
     def render(self, state: MarsState, params: MarsParams | None = None) -> np.ndarray:
+        return self.render_path(state, params, None)
+
+    def render_path(self, state: MarsState, params: MarsParams | None, path) -> np.ndarray:
+        """``render`` with the path so far drawn (list of (row, col))."""
         from rovernav.envs.mars.viewer import render_state
 
         params = self.default_params if params is None else params
-        return render_state(self, state, np.asarray(self.obstacles(state, params)))
+        return render_state(self, state, np.asarray(self.obstacles(state, params)), path=path)

@@ -1,0 +1,326 @@
+"""The thin Python driver around an agent's pure ``init``/``train_chunk``.
+
+It vmaps over seeds and jits once, loops over chunks with a progress bar, appends one row
+per seed and chunk to ``metrics.csv``, checkpoints after every chunk, and ends with a greedy
+evaluation on fresh scenes written to ``summary.json``. ``resume=True`` restarts a killed
+run from its last checkpoint and gives the same result as an uninterrupted run.
+
+Every check of the user's input happens before the output folder is touched.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from rovernav.agents import get_agent
+from rovernav.agents.common import checkpoint
+from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
+from rovernav.envs.gym import make_env
+from rovernav.evaluation.rollout import METRIC_KEYS, rollout, summarize
+
+#: Key of the scenes every evaluation uses: all agents and controllers meet the same ones.
+EVAL_KEY = 20240806
+#: Key of the training scene bank (disjoint draws from the evaluation scenes).
+BANK_KEY = 7
+
+METRICS_FIELDS = [
+    "chunk",
+    "env_steps",
+    "seed",
+    "episodes",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "mean_episode_steps",
+    "loss",
+    "epsilon",
+    "wall_clock_s",
+]
+
+
+class UserError(Exception):
+    """Bad input from a user: the CLI prints the message on one line and exits 2."""
+
+
+@dataclass
+class RunConfig:
+    env_id: str
+    agent: str
+    seeds: int = 1
+    agent_config: dict[str, Any] = field(default_factory=dict)
+    env_params: dict[str, Any] = field(default_factory=dict)
+    eval_episodes: int = 1000
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "env_id": self.env_id,
+            "agent": self.agent,
+            "seeds": self.seeds,
+            "agent_config": self.agent_config,
+            "env_params": self.env_params,
+            "eval_episodes": self.eval_episodes,
+        }
+
+
+def build_env(env_id: str, env_params: dict[str, Any]):
+    """The env and validated params for ``env_id`` with overrides (raises ``UserError``)."""
+    try:
+        env = make_env(env_id)
+    except KeyError as e:
+        raise UserError(e.args[0]) from None
+    try:
+        params = env.make_params(**env_params) if env_params else env.default_params
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    return env, params
+
+
+class Run:
+    """A configured training run: env, agent and the jitted seed-vmapped functions."""
+
+    def __init__(self, rc: RunConfig):
+        if rc.seeds < 1:
+            raise UserError(f"--seeds must be >= 1, got {rc.seeds}")
+        if rc.eval_episodes < 1:
+            raise UserError(f"--episodes must be >= 1, got {rc.eval_episodes}")
+        self.rc = rc
+        try:
+            self.spec = get_agent(rc.agent)
+        except KeyError as e:
+            raise UserError(e.args[0]) from None
+        self.env, self.eval_params = build_env(rc.env_id, rc.env_params)
+        try:
+            self.cfg = config_from_dict(
+                self.spec.config_cls, rc.agent_config, self.spec.base_config
+            )
+        except ConfigError as e:
+            raise UserError(str(e)) from None
+        self.train_params = self.eval_params
+        self._agent = None
+
+    def prepare(self, bank_size: int | None = None):
+        """Build the scene bank and the agent (slow part; after all checks)."""
+        size = self.cfg.scene_bank if bank_size is None else bank_size
+        params = self.eval_params
+        if size and hasattr(self.env, "make_bank"):
+            bank = self.env.make_bank(jax.random.PRNGKey(BANK_KEY), size, params)
+            params = params.replace(bank=bank)
+        self.train_params = params
+        try:
+            self._agent = self.spec.make_train(self.cfg, self.env, params)
+        except ConfigError as e:
+            raise UserError(str(e)) from None
+        self.init = jax.jit(jax.vmap(self._agent.init))
+        self.chunk = jax.jit(jax.vmap(self._agent.train_chunk))
+        return self
+
+    @property
+    def agent(self):
+        return self._agent
+
+    def seed_keys(self):
+        return jax.vmap(jax.random.PRNGKey)(np.arange(self.rc.seeds))
+
+    def evaluate(self, state, episodes: int | None = None) -> list[dict[str, float]]:
+        """Greedy evaluation of every seed on the same fresh scenes."""
+        n = self.rc.eval_episodes if episodes is None else episodes
+        policy = self.agent.policy()
+        key = jax.random.PRNGKey(EVAL_KEY)
+        fn = jax.jit(jax.vmap(lambda p: rollout(self.env, self.eval_params, policy, p, key, n)))
+        res = jax.device_get(fn(state.params))
+        out = []
+        for s in range(self.rc.seeds):
+            one = summarize(jax.tree.map(lambda x, s=s: x[s], res))
+            out.append({"seed": s, **one})
+        return out
+
+
+def mean_metrics(per_seed: list[dict[str, float]]) -> dict[str, float]:
+    out = {}
+    for k in METRIC_KEYS:
+        vals = np.array([p[k] for p in per_seed], np.float64)
+        if k == "episodes":
+            out[k] = int(vals.sum())
+        else:
+            finite = vals[np.isfinite(vals)]
+            out[k] = float(finite.mean()) if finite.size else float("nan")
+    return out
+
+
+def _metric_rows(chunk: int, m: dict[str, np.ndarray], seeds: int, wall: float):
+    rows = []
+    for s in range(seeds):
+        eps = float(m["episodes"][s])
+        div = eps if eps > 0 else float("nan")
+        rows.append(
+            {
+                "chunk": chunk,
+                "env_steps": int(m["env_steps"][s]),
+                "seed": s,
+                "episodes": int(eps),
+                "success_rate": float(m["successes"][s]) / div,
+                "collision_rate": float(m["collisions"][s]) / div,
+                "timeout_rate": float(m["timeouts"][s]) / div,
+                "mean_episode_steps": float(m["episode_steps"][s]) / div,
+                "loss": float(m["loss"][s]),
+                "epsilon": float(m["epsilon"][s]),
+                "wall_clock_s": round(wall, 3),
+            }
+        )
+    return rows
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _truncate_metrics(path: Path, last_chunk: int) -> None:
+    """Keep only rows of chunks that the checkpoint covers."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["chunk"]) <= last_chunk]
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=METRICS_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
+    """Rebuild a run from its folder and restore its last checkpoint."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise UserError(f"{run_dir} is not a rovernav run (no config.json)")
+    try:
+        saved = json.loads(cfg_path.read_text())
+        rc = RunConfig(**saved)
+    except (ValueError, TypeError) as e:
+        raise UserError(f"{cfg_path} is not a valid run config ({e})") from None
+    run = Run(rc)
+    run.prepare(bank_size=1)  # a one-scene bank: right structure, no cost
+    template = run.init(run.seed_keys())
+    try:
+        state, meta = checkpoint.load(run_dir / "checkpoint.npz", template)
+    except checkpoint.CheckpointError as e:
+        raise UserError(str(e)) from None
+    return run, state, meta
+
+
+def train(
+    rc: RunConfig,
+    out_dir: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    max_chunks: int | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) into ``out_dir``; returns the summary. ``max_chunks`` stops early
+    after that many chunks in this call (for tests of ``resume``)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    out = Path(out_dir)
+    console = Console(stderr=True)
+    start_chunk = 0
+    if resume:
+        if not (out / "config.json").exists():
+            raise UserError(f"--resume: {out} holds no run to resume (no config.json)")
+        saved = RunConfig(**json.loads((out / "config.json").read_text()))
+        for name, given, have in [
+            ("env", rc.env_id, saved.env_id),
+            ("agent", rc.agent, saved.agent),
+        ]:
+            if given != have:
+                raise UserError(f"--resume: the run in {out} has {name} {have!r}, not {given!r}")
+        for k, v in rc.agent_config.items():
+            if saved.agent_config.get(k) != v:
+                raise UserError(
+                    f"--resume: {k}={v!r} conflicts with the run's saved {k}={saved.agent_config.get(k)!r}"
+                )
+        rc = saved
+        run = Run(rc)
+        run.prepare(bank_size=1)
+        template = run.init(run.seed_keys())
+        try:
+            state, meta = checkpoint.load(out / "checkpoint.npz", template)
+        except checkpoint.CheckpointError as e:
+            raise UserError(str(e)) from None
+        start_chunk = int(meta["chunk"]) + 1
+        elapsed0 = float(meta.get("wall_clock_s", 0.0))
+        run.prepare()
+    else:
+        if out.exists() and any(out.iterdir()):
+            raise UserError(
+                f"output folder {out} is not empty; pass --resume to continue its run "
+                "or choose another --out"
+            )
+        run = Run(rc)
+        # Config is now fully validated; only now write anything.
+        rc.agent_config = config_to_json(run.cfg)
+        run.prepare()
+        out.mkdir(parents=True, exist_ok=True)
+        _write_json(out / "config.json", rc.to_json())
+        state = run.init(run.seed_keys())
+        elapsed0 = 0.0
+
+    cfg = run.cfg
+    n_chunks = cfg.num_chunks
+    metrics_path = out / "metrics.csv"
+    if resume:
+        _truncate_metrics(metrics_path, start_chunk - 1)
+    if not metrics_path.exists():
+        with open(metrics_path, "w", newline="") as f:
+            csv.DictWriter(f, fieldnames=METRICS_FIELDS).writeheader()
+
+    t0 = time.perf_counter()
+    stop = n_chunks if max_chunks is None else min(n_chunks, start_chunk + max_chunks)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} chunks"),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not progress,
+        transient=False,
+    ) as bar:
+        task = bar.add_task(
+            f"{rc.agent} on {rc.env_id}", total=n_chunks, completed=start_chunk, info=""
+        )
+        for c in range(start_chunk, stop):
+            state, m = run.chunk(state)
+            m = jax.device_get(m)
+            wall = elapsed0 + time.perf_counter() - t0
+            rows = _metric_rows(c, m, rc.seeds, wall)
+            with open(metrics_path, "a", newline="") as f:
+                csv.DictWriter(f, fieldnames=METRICS_FIELDS).writerows(rows)
+            checkpoint.save(out / "checkpoint.npz", state, {"chunk": c, "wall_clock_s": wall})
+            sr = np.nanmean([r["success_rate"] for r in rows])
+            bar.update(task, advance=1, info=f"train success {sr:.2f}")
+    wall = elapsed0 + time.perf_counter() - t0
+    if stop < n_chunks:
+        return {"stopped_at_chunk": stop - 1, "wall_clock_s": wall}
+    per_seed = run.evaluate(state)
+    summary = {
+        "env_id": rc.env_id,
+        "agent": rc.agent,
+        "env_steps_per_seed": int(cfg.num_chunks * cfg.blocks_per_chunk * cfg.steps_per_block),
+        "per_seed": per_seed,
+        "mean": mean_metrics(per_seed),
+        "wall_clock_s": wall,
+    }
+    _write_json(out / "summary.json", summary)
+    return summary

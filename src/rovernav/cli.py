@@ -1,0 +1,352 @@
+"""The ``rovernav`` command line: list, train, eval, render.
+
+Bad input ends with one line ``rovernav: error: ...`` on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import sys
+from contextlib import redirect_stderr
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from rovernav.agents.common.config import ConfigError, parse_overrides
+
+
+@dataclass
+class List:
+    """List the registered env ids, agents and controllers."""
+
+    json: bool = False
+    """Print one JSON object with lists ``envs``, ``agents``, ``controllers``."""
+
+
+@dataclass
+class Train:
+    """Train an agent on an env, several seeds at once, into an output folder."""
+
+    env: tyro.conf.Positional[str]
+    """Env id, e.g. rovernav/Mars-10x10-v0 (see `rovernav list`)."""
+    agent: tyro.conf.Positional[str]
+    """Agent name, e.g. dqn-her."""
+    seeds: int = 1
+    """Independent seeds, trained together (vmapped)."""
+    steps: int | None = None
+    """Environment steps per seed (default: the agent's total_steps)."""
+    out: Path | None = None
+    """Output folder (default runs/<env>-<agent>)."""
+    resume: bool = False
+    """Continue the run in --out from its last checkpoint."""
+    density: float | None = None
+    """Obstacle density of the Mars scenes, in [0, 1)."""
+    set: tuple[str, ...] = ()
+    """Agent config overrides, key=value (e.g. --set lr=0.0005 hidden=64,64)."""
+    config: Path | None = None
+    """JSON file of agent config overrides (applied before --set)."""
+    episodes: int = 1000
+    """Fresh scenes for the final greedy evaluation."""
+    quiet: bool = False
+    """No progress bar."""
+
+
+@dataclass
+class Eval:
+    """Evaluate a trained run (greedy) or a controller on fresh scenes."""
+
+    run: Path | None = None
+    """A folder written by `rovernav train`."""
+    env: str | None = None
+    """Env id (with --controller)."""
+    controller: str | None = None
+    """Controller name: random or astar."""
+    episodes: int = 1000
+    """Fresh scenes to evaluate on."""
+    density: float | None = None
+    """Obstacle density (with --env)."""
+    json: bool = False
+    """Print JSON instead of a table."""
+
+
+@dataclass
+class Render:
+    """Write a GIF of one episode of a trained run or a controller."""
+
+    out: Path
+    """The GIF to write."""
+    run: Path | None = None
+    """A folder written by `rovernav train` (seed --seed of it acts)."""
+    env: str | None = None
+    """Env id (with --controller)."""
+    controller: str | None = None
+    """Controller name: random or astar."""
+    seed: int = 0
+    """Which trained seed acts, and the scene's key."""
+    fps: float = 4.0
+    """Frames per second of the GIF."""
+
+
+class CliError(Exception):
+    pass
+
+
+def _env_overrides(density):
+    return {} if density is None else {"density": density}
+
+
+def cmd_list(a: List) -> int:
+    from rovernav.agents import AGENTS
+    from rovernav.controllers import CONTROLLERS
+    from rovernav.envs.gym import ENV_SPECS
+
+    if a.json:
+        print(
+            json.dumps(
+                {
+                    "envs": list(ENV_SPECS),
+                    "agents": list(AGENTS),
+                    "controllers": list(CONTROLLERS),
+                }
+            )
+        )
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="rovernav")
+    t.add_column("kind")
+    t.add_column("name")
+    t.add_column("what")
+    for k, s in ENV_SPECS.items():
+        t.add_row("env", k, s.description)
+    for k, s in AGENTS.items():
+        t.add_row("agent", k, s.description)
+    for k, d in CONTROLLERS.items():
+        t.add_row("controller", k, d)
+    Console().print(t)
+    return 0
+
+
+def _agent_overrides(a: Train) -> dict:
+    values: dict = {}
+    if a.config is not None:
+        try:
+            values.update(json.loads(Path(a.config).read_text()))
+        except FileNotFoundError:
+            raise CliError(f"--config: no such file {a.config}") from None
+        except ValueError as e:
+            raise CliError(f"--config: {a.config} is not valid JSON ({e})") from None
+        if not isinstance(values, dict):
+            raise CliError(f"--config: {a.config} must hold a JSON object")
+    try:
+        values.update(parse_overrides(a.set))
+    except ConfigError as e:
+        raise CliError(str(e)) from None
+    if a.steps is not None:
+        if a.steps <= 0:
+            raise CliError(f"--steps must be > 0, got {a.steps}")
+        values["total_steps"] = a.steps
+    return values
+
+
+def cmd_train(a: Train) -> int:
+    from rovernav.agents.common.driver import RunConfig, train
+
+    out = a.out or Path("runs") / f"{a.env.replace('/', '_')}-{a.agent}"
+    rc = RunConfig(
+        env_id=a.env,
+        agent=a.agent,
+        seeds=a.seeds,
+        agent_config=_agent_overrides(a),
+        env_params=_env_overrides(a.density),
+        eval_episodes=a.episodes,
+    )
+    summary = train(rc, out, resume=a.resume, progress=not a.quiet)
+    _print_table(f"{a.agent} on {a.env}: greedy evaluation", {a.agent: summary["mean"]})
+    print(f"wrote {out}/summary.json  (wall clock {summary['wall_clock_s']:.1f} s)")
+    return 0
+
+
+def _print_table(title: str, rows: dict[str, dict]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=title)
+    for c in ["policy", "success", "collision", "timeout", "steps to goal", "SPL", "episodes"]:
+        t.add_column(c, justify="right" if c != "policy" else "left")
+    for name, m in rows.items():
+        t.add_row(
+            name,
+            f"{m['success_rate']:.3f}",
+            f"{m['collision_rate']:.3f}",
+            f"{m['timeout_rate']:.3f}",
+            f"{m['mean_steps']:.2f}",
+            f"{m['spl']:.3f}",
+            str(m["episodes"]),
+        )
+    Console().print(t)
+
+
+def cmd_eval(a: Eval) -> int:
+    import jax
+
+    from rovernav.agents.common.driver import (
+        EVAL_KEY,
+        build_env,
+        load_run,
+        mean_metrics,
+    )
+    from rovernav.controllers import make_controller
+    from rovernav.evaluation.rollout import rollout, summarize
+
+    if a.episodes < 1:
+        raise CliError(f"--episodes must be >= 1, got {a.episodes}")
+    if (a.run is None) == (a.controller is None):
+        raise CliError("give either --run DIR or --env ENV --controller NAME")
+    if a.run is not None:
+        run, state, _ = load_run(a.run)
+        run.rc.eval_episodes = a.episodes
+        per_seed = run.evaluate(state)
+        result = {**mean_metrics(per_seed), "per_seed": per_seed}
+        label = f"{run.rc.agent} ({run.rc.seeds} seeds)"
+    else:
+        if a.env is None:
+            raise CliError("--controller needs --env")
+        env, params = build_env(a.env, _env_overrides(a.density))
+        try:
+            pol = make_controller(a.controller, env, params)
+        except KeyError as e:
+            raise CliError(e.args[0]) from None
+        key = jax.random.PRNGKey(EVAL_KEY)
+        res = jax.jit(lambda k: rollout(env, params, pol, None, k, a.episodes))(key)
+        result = summarize(jax.device_get(res))
+        label = a.controller
+    if a.json:
+        print(json.dumps(result))
+    else:
+        _print_table("evaluation on fresh scenes", {label: result})
+    return 0
+
+
+def cmd_render(a: Render) -> int:
+    import jax
+
+    from rovernav.agents.common.driver import build_env, load_run
+    from rovernav.controllers import make_controller
+    from rovernav.envs.mars.viewer import write_gif
+    from rovernav.evaluation.rollout import record_episode
+
+    if Path(a.out).suffix.lower() != ".gif":
+        raise CliError(f"--out must name a .gif file, got {a.out}")
+    if (a.run is None) == (a.controller is None):
+        raise CliError("give either --run DIR or --env ENV --controller NAME")
+    if a.run is not None:
+        run, state, _ = load_run(a.run)
+        if not 0 <= a.seed < run.rc.seeds:
+            raise CliError(f"--seed must be in [0, {run.rc.seeds - 1}] for this run")
+        env, params = run.env, run.eval_params
+        policy = run.agent.policy()
+        pparams = jax.tree.map(lambda x: x[a.seed], state.params)
+    else:
+        if a.env is None:
+            raise CliError("--controller needs --env")
+        env, params = build_env(a.env, {})
+        try:
+            policy = make_controller(a.controller, env, params)
+        except KeyError as e:
+            raise CliError(e.args[0]) from None
+        pparams = None
+    rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
+    rec = jax.device_get(rec)
+    frames = episode_frames(env, params, rec)
+    write_gif(frames, a.out, fps=a.fps)
+    outcome = "success" if rec["success"] else ("collision" if rec["collision"] else "timeout")
+    print(f"wrote {a.out} ({len(frames)} frames, {outcome} in {int(rec['steps'])} steps)")
+    return 0
+
+
+def episode_frames(env, params, rec) -> list:
+    """RGB frames of a recorded episode: the start, then one per step until it ended."""
+    import jax
+
+    first = rec["first_state"]
+    n = int(rec["steps"])
+    states = [first] + [jax.tree.map(lambda x, i=i: x[i], rec["states"]) for i in range(n)]
+    path = []
+    frames = []
+    for s in states:
+        path.append(tuple(int(v) for v in s.pos))
+        frames.append(
+            env.render_path(s, params, path)
+            if hasattr(env, "render_path")
+            else env.render(s, params)
+        )
+    return frames
+
+
+COMMANDS = {
+    "list": (List, cmd_list),
+    "train": (Train, cmd_train),
+    "eval": (Eval, cmd_eval),
+    "render": (Render, cmd_render),
+}
+
+
+def _parse(argv):
+    from tyro.extras import subcommand_cli_from_dict
+
+    err = io.StringIO()
+    try:
+        with redirect_stderr(err):
+            return subcommand_cli_from_dict(
+                {k: v for k, (v, _) in COMMANDS.items()}, args=argv, prog="rovernav"
+            )
+    except SystemExit as e:
+        if e.code in (0, None):
+            raise
+        text = " ".join(err.getvalue().split())
+        raise CliError(_short_tyro_error(text)) from None
+
+
+def _short_tyro_error(text: str) -> str:
+    """tyro draws a box of several lines; keep the sentence that names the problem."""
+    import re
+
+    text = re.sub(r"[│╭╮╰╯─━┃┏┓┗┛]+", " ", text)
+    text = " ".join(text.split())
+    for marker in (
+        "Unrecognized options:",
+        "Required options",
+        "Missing",
+        "Error parsing",
+        "invalid",
+    ):
+        i = text.find(marker)
+        if i >= 0:
+            return text[i : i + 200].split(" For full helptext")[0].strip()
+    return text[:200] or "invalid arguments (see rovernav --help)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rovernav.agents.common.driver import UserError
+
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        args = _parse(argv)
+        for cls, fn in COMMANDS.values():
+            if isinstance(args, cls):
+                return fn(args)
+        raise CliError("no command given (see rovernav --help)")
+    except (CliError, UserError) as e:
+        print(f"rovernav: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rovernav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
