@@ -43,6 +43,8 @@ class Train:
     """Continue the run in --out from its last checkpoint."""
     density: float | None = None
     """Obstacle density of the Mars scenes, in [0, 1)."""
+    env_set: tuple[str, ...] = ()
+    """Env parameter overrides, key=value (e.g. --env-set min_goal_dist=8 max_steps=30)."""
     set: tuple[str, ...] = ()
     """Agent config overrides, key=value (e.g. --set lr=0.0005 hidden=64,64)."""
     config: Path | None = None
@@ -67,6 +69,8 @@ class Eval:
     """Fresh scenes to evaluate on."""
     density: float | None = None
     """Obstacle density (with --env)."""
+    env_set: tuple[str, ...] = ()
+    """Env parameter overrides, key=value (with --env)."""
     json: bool = False
     """Print JSON instead of a table."""
 
@@ -93,8 +97,14 @@ class CliError(Exception):
     pass
 
 
-def _env_overrides(density):
-    return {} if density is None else {"density": density}
+def _env_overrides(density, env_set=()):
+    try:
+        values = parse_overrides(env_set)
+    except ConfigError as e:
+        raise CliError(str(e).replace("--set", "--env-set")) from None
+    if density is not None:
+        values["density"] = density
+    return values
 
 
 def cmd_list(a: List) -> int:
@@ -161,7 +171,7 @@ def cmd_train(a: Train) -> int:
         agent=a.agent,
         seeds=a.seeds,
         agent_config=_agent_overrides(a),
-        env_params=_env_overrides(a.density),
+        env_params=_env_overrides(a.density, a.env_set),
         eval_episodes=a.episodes,
     )
     summary = train(rc, out, resume=a.resume, progress=not a.quiet)
@@ -215,7 +225,7 @@ def cmd_eval(a: Eval) -> int:
     else:
         if a.env is None:
             raise CliError("--controller needs --env")
-        env, params = build_env(a.env, _env_overrides(a.density))
+        env, params = build_env(a.env, _env_overrides(a.density, a.env_set))
         try:
             pol = make_controller(a.controller, env, params)
         except KeyError as e:

@@ -245,13 +245,21 @@ def train(
         ]:
             if given != have:
                 raise UserError(f"--resume: the run in {out} has {name} {have!r}, not {given!r}")
-        for k, v in rc.agent_config.items():
-            if saved.agent_config.get(k) != v:
-                raise UserError(
-                    f"--resume: {k}={v!r} conflicts with the run's saved {k}={saved.agent_config.get(k)!r}"
-                )
+        run = Run(saved)
+        if rc.agent_config:
+            import dataclasses
+
+            try:
+                given = config_from_dict(run.spec.config_cls, rc.agent_config, run.cfg)
+            except ConfigError as e:
+                raise UserError(str(e)) from None
+            for f in dataclasses.fields(given):
+                if getattr(given, f.name) != getattr(run.cfg, f.name):
+                    raise UserError(
+                        f"--resume: {f.name}={getattr(given, f.name)!r} conflicts with the "
+                        f"run's saved {f.name}={getattr(run.cfg, f.name)!r}"
+                    )
         rc = saved
-        run = Run(rc)
         run.prepare(bank_size=1)
         template = run.init(run.seed_keys())
         try:
@@ -262,12 +270,12 @@ def train(
         elapsed0 = float(meta.get("wall_clock_s", 0.0))
         run.prepare()
     else:
+        run = Run(rc)  # validates env, agent and config before the folder is looked at
         if out.exists() and any(out.iterdir()):
             raise UserError(
                 f"output folder {out} is not empty; pass --resume to continue its run "
                 "or choose another --out"
             )
-        run = Run(rc)
         # Config is now fully validated; only now write anything.
         rc.agent_config = config_to_json(run.cfg)
         run.prepare()

@@ -31,12 +31,15 @@ Observation Space
     ``[window, (goal - rover) / (H, W)]``; learners use the same function.
 
 Rewards
-    Sparse, the HER convention: 0 on reaching the goal, -1 on every other step, and
-    ``-(H + W)`` on a collision (``params.reward_*``). ``info["reward_terms"]`` carries the
-    terms. REFERENCE.md proposed -1 for a collision; with -1 per step that makes crashing at
-    once the best policy (it ends the episode cheaper than any path), and DQN learns
-    exactly that (100 % collisions in our first run). ``-(H + W)``, the return of a
-    full-length timeout, makes a collision never better than running out of time.
+    Sparse, the HER convention: 0 on reaching the goal, -1 on every other step, and -50 on
+    a collision (``params.reward_*``). ``info["reward_terms"]`` carries the terms.
+
+    Why -50 and not REFERENCE.md's -1: with -1 per step, a -1 collision ends the episode
+    cheaper than any path, and DQN learned exactly that (100 % collisions). The return of
+    a full timeout, -(H + W), is not enough either: learners bootstrap through the time
+    limit and do not see the clock, so to them wandering costs -1 / (1 - gamma) = -50 at the
+    paper's gamma 0.98, and plain DQN still learned to crash (100 % collisions on 10x10 with
+    -20). -50 makes a collision as bad as never arriving.
 
 Starting State
     A uniform free cell; the goal is a free cell whose BFS path length from the start is in
@@ -70,6 +73,7 @@ from flax import struct
 from rovernav.envs.core import Box, Dict, Discrete, Env
 from rovernav.envs.mars.generator import (
     SceneConfigError,
+    bfs_distance,
     generate_scene,
     validate_scene_config,
 )
@@ -87,7 +91,7 @@ class MarsParams:
     max_steps: int = 20  # time limit (steps); the paper's L + W
     reward_step: float = -1.0  # reward of a step that neither collides nor reaches the goal
     reward_goal: float = 0.0  # reward of the step that reaches the goal
-    reward_collision: float = -1.0  # reward of a step into an obstacle or off the map
+    reward_collision: float = -50.0  # reward of a step into an obstacle or off the map
     bank: Any = None  # SceneBank or None: reset draws from it instead of generating
 
 
@@ -196,7 +200,6 @@ class MarsEnv(Env[MarsState, MarsParams]):
             min_goal_dist=max(1, min(steps // 4, self.height + self.width - 2)),
             max_goal_dist=steps,
             max_steps=steps,
-            reward_collision=-float(steps),
         )
 
     def make_params(self, **overrides: Any) -> MarsParams:
@@ -206,7 +209,22 @@ class MarsEnv(Env[MarsState, MarsParams]):
         if unknown:
             known = ", ".join(sorted(base.__dataclass_fields__))
             raise SceneConfigError(f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})")
-        params = base.replace(**overrides)
+        typed = {}
+        for k, v in overrides.items():
+            kind = type(getattr(base, k))
+            if kind in (int, float):
+                try:
+                    fv = float(v)
+                    if kind is int and not fv.is_integer():
+                        raise ValueError(v)
+                    typed[k] = kind(fv)
+                except (TypeError, ValueError):
+                    raise SceneConfigError(
+                        f"env parameter {k!r}: cannot use {v!r} as {kind.__name__}"
+                    ) from None
+            else:
+                typed[k] = v
+        params = base.replace(**typed)
         self.validate(params)
         return params
 
@@ -261,6 +279,32 @@ class MarsEnv(Env[MarsState, MarsParams]):
             keys = jax.random.split(jax.random.fold_in(key, i), chunk)
             parts.append(jax.tree.map(lambda x, n=n: x[:n], gen(keys, params)))
         return jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
+
+    def state_from_map(self, obstacles, start, goal) -> MarsState:
+        """The start state of a hand-made scene (bool ``(H, W)`` map, (row, col) cells)."""
+        obst = jnp.asarray(obstacles, bool)
+        if obst.shape != (self.height, self.width):
+            raise SceneConfigError(
+                f"map shape {obst.shape} does not match the env's {(self.height, self.width)}"
+            )
+        start = jnp.asarray(start, jnp.int32)
+        goal = jnp.asarray(goal, jnp.int32)
+        for name, cell in (("start", start), ("goal", goal)):
+            if not (0 <= int(cell[0]) < self.height and 0 <= int(cell[1]) < self.width):
+                raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is off the map")
+            if bool(obst[cell[0], cell[1]]):
+                raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is an obstacle")
+        dist = bfs_distance(~obst, start)
+        return MarsState(
+            bits=window_bits(obst, self.window),
+            scene=jnp.int32(-1),
+            pos=start,
+            goal=goal,
+            start=start,
+            t=jnp.int32(0),
+            trail=jnp.uint32(0),
+            shortest=dist[goal[0], goal[1]],
+        )
 
     # -- dynamics ---------------------------------------------------------------------
     def reset_env(self, key: jax.Array, params: MarsParams) -> tuple[dict, MarsState]:

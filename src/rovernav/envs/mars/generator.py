@@ -151,12 +151,12 @@ def validate_scene_config(
         )
     if min_goal_dist < 1:
         raise SceneConfigError(f"min_goal_dist must be >= 1, got {min_goal_dist}")
-    if min_goal_dist > max_goal_dist:
-        raise SceneConfigError(
-            f"min_goal_dist {min_goal_dist} exceeds max_goal_dist {max_goal_dist}"
-        )
     if min_goal_dist > height + width - 2:
         raise SceneConfigError(
             f"map {height}x{width} is too small for a start-goal distance of {min_goal_dist}"
             f" (the longest straight path is {height + width - 2})"
+        )
+    if min_goal_dist > max_goal_dist:
+        raise SceneConfigError(
+            f"min_goal_dist {min_goal_dist} exceeds max_goal_dist {max_goal_dist}"
         )

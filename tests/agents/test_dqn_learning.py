@@ -1,0 +1,83 @@
+"""DQN-family agents must actually learn small tasks; resume must be exact."""
+
+import jax
+import numpy as np
+import pytest
+
+from rovernav.agents.common.driver import RunConfig, load_run, train
+from rovernav.agents.dqn import DQNConfig, make_train
+from rovernav.controllers import random_policy
+from rovernav.envs.mars import MarsEnv
+from rovernav.evaluation.rollout import rollout, summarize
+
+
+def _train(cfg, env, params, seeds=2):
+    agent = make_train(cfg, env, params)
+    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
+    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    for _ in range(cfg.num_chunks):
+        ts, m = chunk(ts)
+    return agent, ts
+
+
+def _greedy(agent, env, params, ts, seed=0, n=300):
+    pol = agent.policy()
+    p = jax.tree.map(lambda x: x[seed], ts.params)
+    return summarize(rollout(env, params, pol, p, jax.random.PRNGKey(11), n))
+
+
+@pytest.mark.parametrize(
+    "variant, density",
+    # Plain DQN gets no help with sparse rewards: it must learn an open 6x6 field; the HER
+    # and shaped variants a cluttered one.
+    [("her", 0.15), ("shape", 0.15), ("dqn", 0.0)],
+)
+def test_learns_a_small_mars_task(variant, density):
+    env = MarsEnv(6, 6)
+    params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
+    cfg = DQNConfig(
+        variant=variant,
+        total_steps=40_000,
+        chunk_steps=20_000,
+        num_envs=8,
+        learning_starts=500,
+        hidden=(64, 64),
+        scene_bank=0,
+    )
+    agent, ts = _train(cfg, env, params, seeds=1)
+    learned = _greedy(agent, env, params, ts)
+    rnd = summarize(
+        rollout(env, params, random_policy(env, params), None, jax.random.PRNGKey(11), 300)
+    )
+    # Random walks rarely make it (about 5 %); a learner must do far better.
+    assert rnd["success_rate"] < 0.15
+    assert learned["success_rate"] > 0.6, learned
+    assert learned["collision_rate"] < 0.2, learned
+
+
+def test_resume_is_exact(tmp_path):
+    rc = dict(
+        env_id="rovernav/Mars-10x10-v0",
+        agent="dqn-her",
+        seeds=2,
+        agent_config={
+            "total_steps": 3_000,
+            "chunk_steps": 1_000,
+            "learning_starts": 200,
+            "scene_bank": 64,
+            "hidden": [16],
+            "buffer_size": 2_000,
+        },
+        eval_episodes=20,
+    )
+    full = train(RunConfig(**rc), tmp_path / "full", progress=False)
+    part = train(RunConfig(**rc), tmp_path / "part", progress=False, max_chunks=1)
+    assert part["stopped_at_chunk"] == 0
+    resumed = train(RunConfig(**rc), tmp_path / "part", resume=True, progress=False)
+    _, s_full, _ = load_run(tmp_path / "full")
+    _, s_part, _ = load_run(tmp_path / "part")
+    for a, b in zip(jax.tree.leaves(s_full.params), jax.tree.leaves(s_part.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert full["per_seed"] == resumed["per_seed"]
+    rows = (tmp_path / "part" / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 3 * 2  # header + 3 chunks x 2 seeds, no duplicates

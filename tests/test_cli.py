@@ -1,0 +1,172 @@
+"""The command line as a new user meets it: listings, a tiny run, and bad input."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ENV = "rovernav/Mars-10x10-v0"
+TINY = [
+    "--set",
+    "total_steps=2000",
+    "chunk_steps=1000",
+    "scene_bank=64",
+    "hidden=16",
+    "learning_starts=200",
+    "buffer_size=2000",
+]
+
+
+def rovernav(*args, cwd=None):
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    return subprocess.run(
+        [sys.executable, "-m", "rovernav.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+    )
+
+
+def snapshot(folder: Path):
+    if not folder.exists():
+        return None
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    r = rovernav(
+        "train", ENV, "dqn-her", "--seeds", 2, "--out", out, "--episodes", 50, "--quiet", *TINY
+    )
+    assert r.returncode == 0, r.stderr
+    assert "greedy evaluation" in r.stdout
+    return out
+
+
+def test_list_json():
+    r = rovernav("list", "--json")
+    assert r.returncode == 0
+    d = json.loads(r.stdout)
+    assert set(d) == {"envs", "agents", "controllers"}
+    assert ENV in d["envs"] and "dqn-her" in d["agents"] and "astar" in d["controllers"]
+
+
+def test_help_on_every_command():
+    for cmd in ("list", "train", "eval", "render"):
+        r = rovernav(cmd, "--help")
+        assert r.returncode == 0 and "usage" in r.stdout.lower()
+
+
+def test_train_writes_the_run(run_dir):
+    names = {p.name for p in run_dir.iterdir()}
+    assert {"config.json", "metrics.csv", "checkpoint.npz", "summary.json"} <= names
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert [p["seed"] for p in s["per_seed"]] == [0, 1]
+    keys = {"success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes"}
+    assert keys <= set(s["mean"]) and keys <= set(s["per_seed"][0])
+    assert s["wall_clock_s"] > 0
+    rows = (run_dir / "metrics.csv").read_text().splitlines()
+    assert rows[0].startswith("chunk,env_steps,seed,episodes,success_rate")
+    assert len(rows) == 1 + 2 * 2
+
+
+def test_eval_run_and_controller_json(run_dir):
+    r = rovernav("eval", "--run", run_dir, "--episodes", 30, "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    for k in ("success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes"):
+        assert k in d
+    r = rovernav("eval", "--env", ENV, "--controller", "astar", "--episodes", 50, "--json")
+    d = json.loads(r.stdout)
+    assert d["success_rate"] == 1.0 and d["spl"] == 1.0 and d["episodes"] == 50
+
+
+def test_render_gif(run_dir, tmp_path):
+    import imageio.v3 as iio
+
+    for args in (["--run", run_dir], ["--env", ENV, "--controller", "astar"]):
+        out = tmp_path / "ep.gif"
+        r = rovernav("render", *args, "--out", out)
+        assert r.returncode == 0, r.stderr
+        frames = iio.imread(out, index=None)
+        assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.shape[-1] in (3, 4)
+
+
+BAD = [
+    (["train", "rovernav/Nope-v0", "dqn"], "unknown env id"),
+    (["train", ENV, "ppo-lstm"], "unknown agent"),
+    (["train", ENV, "dqn", "--density", "1.0"], "density"),
+    (["train", ENV, "dqn", "--density", "-0.2"], "density"),
+    (["train", ENV, "dqn", "--steps", "0"], "--steps"),
+    (["train", ENV, "dqn", "--steps", "-5"], "--steps"),
+    (["train", ENV, "dqn", "--set", "learning_rat=0.1"], "unknown config key 'learning_rat'"),
+    (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
+    (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
+    (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),
+    (["eval", "--run", "/nonexistent/run"], "not a rovernav run"),
+    (["render", "--env", ENV, "--controller", "astar", "--out", "x.mp4"], ".gif"),
+]
+
+
+@pytest.mark.parametrize("args, needle", BAD)
+def test_bad_input_one_line_exit_2(args, needle, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    before = snapshot(out)
+    full = [*args, "--out", out] if args[0] == "train" else args
+    r = rovernav(*full, cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0] and "Traceback" not in r.stderr
+    assert snapshot(out) == before
+
+
+def test_map_too_small_for_start_and_goal(tmp_path):
+    # A 10x10 map cannot hold a start-goal distance of 30 (its longest path is 18).
+    out = tmp_path / "o"
+    for cmd in (
+        ["train", ENV, "dqn", "--env-set", "min_goal_dist=30", "--out", out],
+        ["eval", "--env", ENV, "--controller", "astar", "--env-set", "min_goal_dist=30"],
+    ):
+        r = rovernav(*cmd)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "too small" in r.stderr
+    assert not out.exists()
+
+
+def test_resume_refuses_corrupt_checkpoint_and_keeps_folder(run_dir, tmp_path):
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    ck = copy / "checkpoint.npz"
+    ck.write_bytes(ck.read_bytes()[:1000])
+    before = snapshot(copy)
+    r = rovernav("train", ENV, "dqn-her", "--out", copy, "--resume", "--seeds", 2, *TINY)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "corrupt" in r.stderr
+    assert snapshot(copy) == before
+
+
+def test_train_refuses_a_used_folder(run_dir):
+    before = snapshot(run_dir)
+    r = rovernav("train", ENV, "dqn-her", "--out", run_dir, *TINY)
+    assert r.returncode == 2 and "not empty" in r.stderr
+    assert snapshot(run_dir) == before
+
+
+def test_unknown_config_key_in_file(tmp_path):
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"gamma": 0.9, "warp_speed": 9}))
+    out = tmp_path / "o"
+    r = rovernav("train", ENV, "dqn", "--config", cfg, "--out", out)
+    assert r.returncode == 2 and "unknown config key 'warp_speed'" in r.stderr
+    assert not out.exists()
