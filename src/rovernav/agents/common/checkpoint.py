@@ -49,7 +49,8 @@ def load(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
             arrays = [z[f"leaf_{i:05d}"] for i in range(len(leaves))]
             if len(z.files) != len(leaves) + 1:
                 raise CheckpointError(
-                    f"checkpoint {path} has {len(z.files) - 1} arrays, the run expects {len(leaves)}"
+                    f"checkpoint {path} has {len(z.files) - 1} arrays, "
+                    f"the run expects {len(leaves)}"
                 )
     except CheckpointError:
         raise

@@ -27,8 +27,9 @@ def render_state(
 ) -> np.ndarray:
     """RGB ``(H * cell, W * cell, 3)`` picture of one unbatched state.
 
-    ``obstacles`` is the bool ``(H, W)`` map (``env.obstacles(state, params)``). Shows the map, the path taken so far (``path``: list of (row, col)), the rover, the goal
-    (or ``goals``, with ``visited`` ones greyed) and the outline of the rover's local window.
+    ``obstacles`` is the bool ``(H, W)`` map (``env.obstacles(state, params)``). Shows the
+    map, the path taken so far (``path``: list of (row, col)), the rover, the goal (or
+    ``goals``, with ``visited`` ones greyed) and the outline of the rover's local window.
     """
     r = env.r
     grid = np.asarray(obstacles, bool)

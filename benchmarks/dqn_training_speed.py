@@ -1,0 +1,103 @@
+"""DQN training speed at one gradient step per env step, against Stable-Baselines3.
+
+Both sides: the Mars 10x10 world, one env, one gradient step per env step, batch 128, the
+same MLP (two hidden layers of 128, ReLU), Adam, replay 100,000. SB3 drives the env through
+rovernav's Gymnasium adapter (``rovernav/Mars-10x10-v0``, dict observations,
+``MultiInputPolicy``); rovernav trains in jitted chunks. Learning starts after 1,000 steps
+on both sides and the timed part comes after it (and after compilation).
+
+A second rovernav line shows what the design is for: 8 seeds vmapped in the same call.
+
+Run: ``.venv/bin/python benchmarks/dqn_training_speed.py``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+from rovernav.agents.dqn import DQNConfig, make_train
+from rovernav.envs.mars import MarsEnv
+
+HIDDEN = (128, 128)
+
+
+def rovernav_steps_per_s(steps: int, seeds: int) -> float:
+    env = MarsEnv(10, 10)
+    p = env.default_params
+    p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
+    cfg = DQNConfig(
+        variant="dqn",
+        num_envs=1,
+        train_freq=1,
+        gradient_steps=1,
+        batch_size=128,
+        hidden=HIDDEN,
+        learning_starts=1_000,
+        chunk_steps=steps,
+        total_steps=steps * 10,
+    )
+    agent = make_train(cfg, env, p)
+    init = jax.jit(jax.vmap(agent.init))
+    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    ts = init(jax.random.split(jax.random.PRNGKey(0), seeds))
+    ts, m = chunk(ts)  # compile, and pass learning_starts
+    jax.block_until_ready(m)
+    t = time.perf_counter()
+    ts, m = chunk(ts)
+    jax.block_until_ready(m)
+    return seeds * steps / (time.perf_counter() - t)
+
+
+def sb3_steps_per_s(steps: int) -> float:
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import DQN
+
+    import rovernav  # noqa: F401
+
+    torch.set_num_threads(2)
+    env = gym.make("rovernav/Mars-10x10-v0")
+    model = DQN(
+        "MultiInputPolicy",
+        env,
+        learning_starts=1_000,
+        buffer_size=100_000,
+        batch_size=128,
+        train_freq=1,
+        gradient_steps=1,
+        learning_rate=1e-3,
+        gamma=0.98,
+        policy_kwargs={"net_arch": list(HIDDEN)},
+        seed=0,
+        verbose=0,
+    )
+    model.learn(total_timesteps=1_000)  # fill to learning_starts
+    t = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - t)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=5_000, help="timed env steps per side")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    sb3 = sb3_steps_per_s(a.steps)
+    ours1 = rovernav_steps_per_s(a.steps * 4, seeds=1)
+    ours8 = rovernav_steps_per_s(a.steps, seeds=8)
+    rows = {"sb3_dqn": sb3, "rovernav_dqn_1_seed": ours1, "rovernav_dqn_8_seeds": ours8}
+    if a.json:
+        print(json.dumps(rows))
+        return
+    print(f"{'what':28s} {'env steps/s':>12s} {'x SB3':>7s}")
+    for k, v in rows.items():
+        print(f"{k:28s} {v:12,.0f} {v / sb3:7.1f}")
+    print(f"one gradient step (batch 128, MLP {HIDDEN}) per env step; jax {jax.__version__}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Mars 20x20 env throughput, batched in JAX, against MiniGrid in the same script.
+
+Both sides take uniformly random actions and reset finished episodes. rovernav: the
+auto-reset env vmapped over N copies inside one jitted ``lax.scan``, with resets drawn from
+a scene bank (the training path) and, for reference, procedural resets. MiniGrid: one Python
+env (``EmptyEnv``, 20x20, its 7x7 egocentric view), the fastest MiniGrid world, stepped in
+a Python loop.
+
+Run: ``.venv/bin/python benchmarks/env_throughput.py`` (prints a table and the ratios).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rovernav.envs.mars import MarsEnv
+from rovernav.envs.wrappers import AutoReset, VmapEnv
+
+
+def rovernav_steps_per_s(n_envs: int, steps: int, bank: bool, repeats: int = 3) -> float:
+    env = MarsEnv(20, 20)
+    p = env.default_params
+    if bank:
+        p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
+    venv = VmapEnv(AutoReset(env), n_envs)
+
+    @jax.jit
+    def run(key):
+        obs, s = venv.reset(key, p)
+
+        def body(c, i):
+            s, acc = c
+            k = jax.random.fold_in(key, i)
+            a = (jax.random.bits(k, (n_envs,), jnp.uint8) & 3).astype(jnp.int32)
+            obs, s, r, term, trunc, info = venv.step(jax.random.fold_in(k, 1), s, a, p)
+            # Consume the outputs so nothing is optimised away.
+            acc = acc + r.sum() + obs["observation"][:, 0].sum() + term.sum()
+            return (s, acc), None
+
+        (s, acc), _ = jax.lax.scan(body, (s, jnp.float32(0)), jnp.arange(steps))
+        return acc
+
+    jax.block_until_ready(run(jax.random.PRNGKey(1)))
+    best = float("inf")
+    for r in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(run(jax.random.PRNGKey(2 + r)))
+        best = min(best, time.perf_counter() - t)
+    return n_envs * steps / best
+
+
+def minigrid_steps_per_s(steps: int) -> float:
+    from minigrid.envs import EmptyEnv
+
+    env = EmptyEnv(size=20, max_steps=40)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 3, steps)
+    t = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(int(a))
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=200, help="scan length per batched run")
+    ap.add_argument("--minigrid-steps", type=int, default=20_000)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    mg = minigrid_steps_per_s(a.minigrid_steps)
+    rows = {"minigrid_empty_20x20_single": mg}
+    for n in (1024, 8192):
+        rows[f"rovernav_mars20x20_bank_{n}"] = rovernav_steps_per_s(n, a.steps, bank=True)
+    for n in (1024,):
+        rows[f"rovernav_mars20x20_procedural_{n}"] = rovernav_steps_per_s(n, 5, bank=False)
+    if a.json:
+        print(json.dumps(rows))
+        return
+    print(f"{'what':40s} {'steps/s':>14s} {'x MiniGrid':>11s}")
+    for k, v in rows.items():
+        print(f"{k:40s} {v:14,.0f} {v / mg:11.0f}")
+    print(f"jax {jax.__version__} on {jax.devices()[0].platform}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Paper studies and the demo, as configs plus a runner."""

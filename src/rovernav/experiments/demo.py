@@ -1,0 +1,59 @@
+"""``make demo``: DQN-HER on Mars 10x10 with 4 seeds, compared with random and A*.
+
+Trains (or resumes, or reuses a finished run in ``demo_out/``), evaluates the greedy policy
+of every seed and the two baselines on the same 1,000 fresh scenes, prints the table and
+writes a GIF of one episode.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import jax
+
+from rovernav.agents.common.driver import EVAL_KEY, RunConfig, UserError, load_run, train
+from rovernav.cli import _print_table, episode_frames
+from rovernav.controllers import make_controller
+from rovernav.envs.mars.viewer import write_gif
+from rovernav.evaluation.rollout import record_episode, rollout, summarize
+
+ENV = "rovernav/Mars-10x10-v0"
+OUT = Path("demo_out")
+
+
+def main() -> int:
+    run_dir = OUT / "dqn-her-10x10"
+    rc = RunConfig(env_id=ENV, agent="dqn-her", seeds=4, eval_episodes=1000)
+    try:
+        if (run_dir / "summary.json").exists():
+            print(f"reusing the finished run in {run_dir}")
+            summary = json.loads((run_dir / "summary.json").read_text())
+        else:
+            resume = (run_dir / "checkpoint.npz").exists()
+            print(("resuming" if resume else "training") + f" DQN-HER, 4 seeds -> {run_dir}")
+            summary = train(rc, run_dir, resume=resume)
+        run, state, _ = load_run(run_dir)
+    except UserError as e:
+        print(f"rovernav demo: error: {e}", file=sys.stderr)
+        return 2
+    env, params = run.env, run.eval_params
+    rows = {"dqn-her (mean of 4 seeds)": summary["mean"]}
+    key = jax.random.PRNGKey(EVAL_KEY)
+    for name in ("random", "astar"):
+        pol = make_controller(name, env, params)
+        res = jax.jit(lambda k, pol=pol: rollout(env, params, pol, None, k, 1000))(key)
+        rows[name + (" (full map)" if name == "astar" else "")] = summarize(jax.device_get(res))
+    _print_table("Mars 10x10, 1,000 fresh scenes", rows)
+    print(f"training wall clock {summary['wall_clock_s']:.1f} s")
+    policy = run.agent.policy()
+    pparams = jax.tree.map(lambda x: x[0], state.params)
+    rec = jax.device_get(record_episode(env, params, policy, pparams, jax.random.PRNGKey(3)))
+    gif = write_gif(episode_frames(env, params, rec), OUT / "dqn-her-10x10.gif")
+    print(f"wrote {gif}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

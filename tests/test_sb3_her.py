@@ -1,0 +1,43 @@
+"""Stable-Baselines3's DQN + HerReplayBuffer train on a Mars id through the adapter.
+
+A contract test with a tiny budget: it checks the goal-dict spaces, ``compute_reward`` on
+SB3's batched calls, and that training and prediction run; it does not check learning.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rovernav  # noqa: F401
+
+sb3 = pytest.importorskip("stable_baselines3", reason="bench extra not installed")
+
+
+def test_sb3_dqn_her_runs_on_mars():
+    from stable_baselines3 import DQN, HerReplayBuffer
+
+    env = gym.make("rovernav/Mars-10x10-v0")
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    # The goal-env contract SB3 relies on: batched compute_reward with infos.
+    base = env.unwrapped
+    ach = np.stack([obs["achieved_goal"]] * 3)
+    des = np.stack([obs["achieved_goal"], obs["desired_goal"], obs["desired_goal"]])
+    r = base.compute_reward(ach, des, np.array([{"is_collision": False}] * 3))
+    assert r.shape == (3,) and r[0] == 0.0 and r[1] == -1.0
+    model = DQN(
+        "MultiInputPolicy",
+        env,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        learning_starts=100,
+        buffer_size=2_000,
+        batch_size=32,
+        policy_kwargs={"net_arch": [32]},
+        seed=0,
+        verbose=0,
+    )
+    model.learn(total_timesteps=400)
+    assert model.num_timesteps >= 400
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(int(action))
