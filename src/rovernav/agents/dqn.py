@@ -295,36 +295,47 @@ class DQN:
         q = jnp.take_along_axis(self.q_values(params, obs), action[:, None], axis=-1)[:, 0]
         return optax.huber_loss(q, jax.lax.stop_gradient(target)).mean()
 
-    def _update(self, ts: DQNState, key: jax.Array):
-        batch = self._batch(ts.buffer, key)
-        loss, grads = jax.value_and_grad(self.loss)(ts.params, ts.target_params, *batch)
-        upd, opt_state = self.tx.update(grads, ts.opt_state, ts.params)
-        params = optax.apply_updates(ts.params, upd)
-        updates = ts.updates + 1
+    def _update(self, learner, buffer: replay.ReplayState, key: jax.Array):
+        """One gradient step on ``learner = (params, target_params, opt_state, updates)``."""
+        params, target_params, opt_state, updates = learner
+        batch = self._batch(buffer, key)
+        loss, grads = jax.value_and_grad(self.loss)(params, target_params, *batch)
+        upd, opt_state = self.tx.update(grads, opt_state, params)
+        params = optax.apply_updates(params, upd)
+        updates = updates + 1
         sync = updates % self.cfg.target_update_interval == 0
-        target = jax.tree.map(lambda t, p: jnp.where(sync, p, t), ts.target_params, params)
-        return ts.replace(
-            params=params, target_params=target, opt_state=opt_state, updates=updates
-        ), loss
+        target = jax.tree.map(lambda t, p: jnp.where(sync, p, t), target_params, params)
+        return (params, target, opt_state, updates), loss
 
     # -- one block / one chunk ----------------------------------------------------
     def _block(self, ts: DQNState, _):
         cfg = self.cfg
         eps = self.eps(ts.block)
-        ts, stats = jax.lax.scan(lambda s, _: self._env_step(s, eps), ts, None, cfg.train_freq)
-        stats = jax.tree.map(lambda x: x.sum(), stats)
+        if cfg.train_freq == 1:
+            ts, stats = self._env_step(ts, eps)
+        else:
+            ts, stats = jax.lax.scan(lambda s, _: self._env_step(s, eps), ts, None, cfg.train_freq)
+            stats = jax.tree.map(lambda x: x.sum(), stats)
         learn = ts.block >= self.learn_after_blocks
 
-        def grad_step(s, k):
-            new, loss = self._update(s, k)
-            new = jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, s)
+        # The inner loop carries only the learner; the buffer is read-only here, and a
+        # large array in a loop carry can be copied at the loop's boundaries.
+        def grad_step(learner, k):
+            new, loss = self._update(learner, ts.buffer, k)
+            new = jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, learner)
             return new, loss
 
         if cfg.gradient_steps > 0:
             key, sub = jax.random.split(ts.key)
-            ts = ts.replace(key=key)
-            ts, losses = jax.lax.scan(grad_step, ts, jax.random.split(sub, cfg.gradient_steps))
-            loss = jnp.where(learn, losses.mean(), jnp.nan)
+            learner = (ts.params, ts.target_params, ts.opt_state, ts.updates)
+            keys = jax.random.split(sub, cfg.gradient_steps)
+            if cfg.gradient_steps == 1:
+                learner, losses = grad_step(learner, keys[0])
+            else:
+                learner, losses = jax.lax.scan(grad_step, learner, keys)
+            p, t, o, u = learner
+            ts = ts.replace(key=key, params=p, target_params=t, opt_state=o, updates=u)
+            loss = jnp.where(learn, jnp.mean(losses), jnp.nan)
         else:
             loss = jnp.float32(jnp.nan)
         stats["loss"] = loss
