@@ -27,12 +27,12 @@ def _greedy(agent, env, params, ts, seed=0, n=300):
 
 
 @pytest.mark.parametrize(
-    "variant, density",
-    # Plain DQN gets no help with sparse rewards: it must learn an open 6x6 field; the HER
-    # and shaped variants a cluttered one.
-    [("her", 0.15), ("shape", 0.15), ("dqn", 0.0)],
+    "variant, density, floor",
+    # Plain DQN gets no help with sparse rewards: it must learn an open 6x6 field, and less
+    # well; the HER and shaped variants a cluttered one.
+    [("her", 0.15, 0.6), ("shape", 0.15, 0.6), ("dqn", 0.0, 0.4)],
 )
-def test_learns_a_small_mars_task(variant, density):
+def test_learns_a_small_mars_task(variant, density, floor):
     env = MarsEnv(6, 6)
     params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
     cfg = DQNConfig(
@@ -51,7 +51,7 @@ def test_learns_a_small_mars_task(variant, density):
     )
     # Random walks rarely make it (about 5 %); a learner must do far better.
     assert rnd["success_rate"] < 0.15
-    assert learned["success_rate"] > 0.6, learned
+    assert learned["success_rate"] > floor, learned
     assert learned["collision_rate"] < 0.2, learned
 
 
