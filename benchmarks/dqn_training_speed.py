@@ -6,7 +6,8 @@ rovernav's Gymnasium adapter (``rovernav/Mars-10x10-v0``, dict observations,
 ``MultiInputPolicy``); rovernav trains in jitted chunks. Learning starts after 1,000 steps
 on both sides and the timed part comes after it (and after compilation).
 
-A second rovernav line shows what the design is for: 8 seeds vmapped in the same call.
+More rovernav lines show what the design is for: several seeds vmapped in one call, each
+seed still at one gradient step per env step (the figure is env steps of all seeds).
 
 Run: ``.venv/bin/python benchmarks/dqn_training_speed.py``
 """
@@ -25,7 +26,7 @@ from rovernav.envs.mars import MarsEnv
 HIDDEN = (128, 128)
 
 
-def rovernav_steps_per_s(steps: int, seeds: int) -> float:
+def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
     env = MarsEnv(10, 10)
     p = env.default_params
     p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
@@ -35,7 +36,7 @@ def rovernav_steps_per_s(steps: int, seeds: int) -> float:
         train_freq=1,
         gradient_steps=1,
         batch_size=128,
-        hidden=HIDDEN,
+        hidden=hidden,
         learning_starts=1_000,
         chunk_steps=steps,
         total_steps=steps * 10,
@@ -52,7 +53,7 @@ def rovernav_steps_per_s(steps: int, seeds: int) -> float:
     return seeds * steps / (time.perf_counter() - t)
 
 
-def sb3_steps_per_s(steps: int) -> float:
+def sb3_steps_per_s(steps: int, hidden=HIDDEN) -> float:
     import gymnasium as gym
     import torch
     from stable_baselines3 import DQN
@@ -71,7 +72,7 @@ def sb3_steps_per_s(steps: int) -> float:
         gradient_steps=1,
         learning_rate=1e-3,
         gamma=0.98,
-        policy_kwargs={"net_arch": list(HIDDEN)},
+        policy_kwargs={"net_arch": list(hidden)},
         seed=0,
         verbose=0,
     )
@@ -84,19 +85,23 @@ def sb3_steps_per_s(steps: int) -> float:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=5_000, help="timed env steps per side")
+    ap.add_argument("--hidden", type=int, nargs="+", default=list(HIDDEN))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 16])
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    sb3 = sb3_steps_per_s(a.steps)
-    ours1 = rovernav_steps_per_s(a.steps * 4, seeds=1)
-    ours8 = rovernav_steps_per_s(a.steps, seeds=8)
-    rows = {"sb3_dqn": sb3, "rovernav_dqn_1_seed": ours1, "rovernav_dqn_8_seeds": ours8}
+    hidden = tuple(a.hidden)
+    sb3 = sb3_steps_per_s(a.steps, hidden)
+    rows = {"sb3_dqn": sb3}
+    for s in a.seeds:
+        n = max(1_000, a.steps * 4 // s)
+        rows[f"rovernav_dqn_{s}_seed{'s' if s > 1 else ''}"] = rovernav_steps_per_s(n, s, hidden)
     if a.json:
         print(json.dumps(rows))
         return
     print(f"{'what':28s} {'env steps/s':>12s} {'x SB3':>7s}")
     for k, v in rows.items():
         print(f"{k:28s} {v:12,.0f} {v / sb3:7.1f}")
-    print(f"one gradient step (batch 128, MLP {HIDDEN}) per env step; jax {jax.__version__}")
+    print(f"one gradient step (batch 128, MLP {hidden}) per env step; jax {jax.__version__}")
 
 
 if __name__ == "__main__":
