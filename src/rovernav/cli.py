@@ -187,14 +187,18 @@ def _print_table(title: str, rows: dict[str, dict]) -> None:
     t = Table(title=title)
     for c in ["policy", "success", "collision", "timeout", "steps to goal", "SPL", "episodes"]:
         t.add_column(c, justify="right" if c != "policy" else "left")
+
+    def num(v, fmt):
+        return "-" if v is None or v != v else format(v, fmt)
+
     for name, m in rows.items():
         t.add_row(
             name,
-            f"{m['success_rate']:.3f}",
-            f"{m['collision_rate']:.3f}",
-            f"{m['timeout_rate']:.3f}",
-            f"{m['mean_steps']:.2f}",
-            f"{m['spl']:.3f}",
+            num(m["success_rate"], ".3f"),
+            num(m["collision_rate"], ".3f"),
+            num(m["timeout_rate"], ".3f"),
+            num(m["mean_steps"], ".2f"),
+            num(m["spl"], ".3f"),
             str(m["episodes"]),
         )
     Console().print(t)
@@ -235,7 +239,9 @@ def cmd_eval(a: Eval) -> int:
         result = summarize(jax.device_get(res))
         label = a.controller
     if a.json:
-        print(json.dumps(result))
+        from rovernav.agents.common.driver import json_safe
+
+        print(json.dumps(json_safe(result), allow_nan=False))
     else:
         _print_table("evaluation on fresh scenes", {label: result})
     return 0

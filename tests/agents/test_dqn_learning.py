@@ -4,7 +4,7 @@ import jax
 import numpy as np
 import pytest
 
-from rovernav.agents.common.driver import RunConfig, load_run, train
+from rovernav.agents.common.driver import RunConfig, json_safe, load_run, train
 from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.controllers import random_policy
 from rovernav.envs.mars import MarsEnv
@@ -78,6 +78,6 @@ def test_resume_is_exact(tmp_path):
     _, s_part, _ = load_run(tmp_path / "part")
     for a, b in zip(jax.tree.leaves(s_full.params), jax.tree.leaves(s_part.params), strict=True):
         np.testing.assert_array_equal(a, b)
-    assert full["per_seed"] == resumed["per_seed"]
+    assert json_safe(full["per_seed"]) == json_safe(resumed["per_seed"])
     rows = (tmp_path / "part" / "metrics.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3 * 2  # header + 3 chunks x 2 seeds, no duplicates

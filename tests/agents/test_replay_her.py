@@ -113,10 +113,11 @@ def test_plain_dqn_batch_keeps_rewards():
     env = MarsEnv(10, 10)
     cfg = DQNConfig(variant="dqn", num_envs=4, buffer_size=400)
     agent = make_train(cfg, env, env.default_params)
-    ts = agent.init(jax.random.PRNGKey(0))
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    step = jax.jit(agent._env_step)
     for _ in range(5):
-        ts, _ = agent._env_step(ts, 1.0)
-    o, a, r, term, no = agent._batch(ts.buffer, jax.random.PRNGKey(1))
+        ts, _ = step(ts, 1.0)
+    o, a, r, term, no = jax.jit(agent._batch)(ts.buffer, jax.random.PRNGKey(1))
     # Sparse rewards only: -1, 0 or the collision penalty.
     assert set(np.unique(np.asarray(r)).tolist()) <= {-1.0, 0.0, -50.0}
     np.testing.assert_array_equal(o["desired_goal"], no["desired_goal"])

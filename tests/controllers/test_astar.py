@@ -3,8 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
+import pytest
 
 from rovernav.controllers import astar_cost_to_go, astar_policy, make_controller
 from rovernav.envs.mars import MarsEnv
@@ -22,21 +21,21 @@ def test_cost_to_go_by_hand():
     assert g[0, 0] == 0 and g[1, 0] == 1 and g[2, 0] == 2 and g[2, 1] == 3
 
 
-@settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), size=st.sampled_from([(8, 8), (10, 15)]))
-def test_astar_path_is_shortest(seed, size):
+@pytest.mark.parametrize("size", [(8, 8), (10, 15), (20, 30)])
+def test_astar_path_is_shortest(size):
     env = MarsEnv(*size)
     p = env.default_params
     pol = astar_policy(env, p)
-    res = summarize(rollout(env, p, pol, None, jax.random.PRNGKey(seed), 50))
-    assert res["success_rate"] == 1.0
-    assert res["spl"] == 1.0  # every path as long as the BFS shortest path
+    run = jax.jit(lambda k: rollout(env, p, pol, None, k, 200))
+    for seed in range(3):
+        res = summarize(run(jax.random.PRNGKey(seed)))
+        assert res["success_rate"] == 1.0
+        assert res["spl"] == 1.0  # every path as long as the BFS shortest path
 
 
 def test_random_controller_rarely_succeeds():
     env = MarsEnv(10, 10)
     p = env.default_params
-    res = summarize(
-        rollout(env, p, make_controller("random", env, p), None, jax.random.PRNGKey(0), 500)
-    )
+    pol = make_controller("random", env, p)
+    res = summarize(jax.jit(lambda k: rollout(env, p, pol, None, k, 500))(jax.random.PRNGKey(0)))
     assert res["success_rate"] < 0.1 and res["collision_rate"] > 0.5

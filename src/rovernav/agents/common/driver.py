@@ -179,9 +179,20 @@ def _metric_rows(chunk: int, m: dict[str, np.ndarray], seeds: int, wall: float):
     return rows
 
 
+def json_safe(obj: Any) -> Any:
+    """NaN (e.g. mean steps with no success) becomes null: strict JSON for every reader."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 def _write_json(path: Path, obj: Any) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    tmp.write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
     os.replace(tmp, path)
 
 
