@@ -40,7 +40,7 @@ class Train:
     out: Path | None = None
     """Output folder (default runs/<env>-<agent>)."""
     resume: bool = False
-    """Continue the run in --out from its last checkpoint."""
+    """Continue the run in --out from its last checkpoint (with its saved seeds and config)."""
     density: float | None = None
     """Obstacle density of the Mars scenes, in [0, 1)."""
     env_set: tuple[str, ...] = ()

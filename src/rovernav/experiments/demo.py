@@ -39,13 +39,13 @@ def main() -> int:
         print(f"rovernav demo: error: {e}", file=sys.stderr)
         return 2
     env, params = run.env, run.eval_params
-    rows = {"dqn-her (mean of 4 seeds)": summary["mean"]}
+    rows = {"dqn-her x4": summary["mean"]}
     key = jax.random.PRNGKey(EVAL_KEY)
     for name in ("random", "astar"):
         pol = make_controller(name, env, params)
         res = jax.jit(lambda k, pol=pol: rollout(env, params, pol, None, k, 1000))(key)
-        rows[name + (" (full map)" if name == "astar" else "")] = summarize(jax.device_get(res))
-    _print_table("Mars 10x10, 1,000 fresh scenes", rows)
+        rows[name] = summarize(jax.device_get(res))
+    _print_table("Mars 10x10, 1,000 fresh scenes (dqn-her: mean of 4 seeds; astar: full map)", rows)
     print(f"training wall clock {summary['wall_clock_s']:.1f} s")
     policy = run.agent.policy()
     pparams = jax.tree.map(lambda x: x[0], state.params)

@@ -222,13 +222,18 @@ def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
     except (ValueError, TypeError) as e:
         raise UserError(f"{cfg_path} is not a valid run config ({e})") from None
     run = Run(rc)
-    run.prepare(bank_size=1)  # a one-scene bank: right structure, no cost
+    state, meta = _restore(run, run_dir)
+    return run, state, meta
+
+
+def _restore(run: Run, run_dir: Path):
+    """The run's last checkpoint, checked against a freshly initialised state."""
+    run.prepare(bank_size=1)  # a one-scene bank: the state's structure, at no cost
     template = run.init(run.seed_keys())
     try:
-        state, meta = checkpoint.load(run_dir / "checkpoint.npz", template)
+        return checkpoint.load(run_dir / "checkpoint.npz", template)
     except checkpoint.CheckpointError as e:
         raise UserError(str(e)) from None
-    return run, state, meta
 
 
 def train(
@@ -271,12 +276,7 @@ def train(
                         f"run's saved {f.name}={getattr(run.cfg, f.name)!r}"
                     )
         rc = saved
-        run.prepare(bank_size=1)
-        template = run.init(run.seed_keys())
-        try:
-            state, meta = checkpoint.load(out / "checkpoint.npz", template)
-        except checkpoint.CheckpointError as e:
-            raise UserError(str(e)) from None
+        state, meta = _restore(run, out)
         start_chunk = int(meta["chunk"]) + 1
         elapsed0 = float(meta.get("wall_clock_s", 0.0))
         run.prepare()
