@@ -15,10 +15,10 @@ Run: ``.venv/bin/python benchmarks/dqn_training_speed.py``
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
+from bench_report import report
 
 from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.envs.mars import MarsEnv
@@ -95,13 +95,9 @@ def main():
     for s in a.seeds:
         n = max(1_000, a.steps * 4 // s)
         rows[f"rovernav_dqn_{s}_seed{'s' if s > 1 else ''}"] = rovernav_steps_per_s(n, s, hidden)
-    if a.json:
-        print(json.dumps(rows))
-        return
-    print(f"{'what':28s} {'env steps/s':>12s} {'x SB3':>7s}")
-    for k, v in rows.items():
-        print(f"{k:28s} {v:12,.0f} {v / sb3:7.1f}")
-    print(f"one gradient step (batch 128, MLP {hidden}) per env step; jax {jax.__version__}")
+    report(rows, "sb3_dqn", "env steps/s", a.json)
+    if not a.json:
+        print(f"one gradient step (batch 128, MLP {hidden}) per env step; jax {jax.__version__}")
 
 
 if __name__ == "__main__":

@@ -12,12 +12,12 @@ Run: ``.venv/bin/python benchmarks/env_throughput.py`` (prints a table and the r
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from bench_report import report
 
 from rovernav.envs.mars import MarsEnv
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -82,13 +82,9 @@ def main():
         rows[f"rovernav_mars20x20_bank_{n}"] = rovernav_steps_per_s(n, a.steps, bank=True)
     for n in (1024,):
         rows[f"rovernav_mars20x20_procedural_{n}"] = rovernav_steps_per_s(n, 5, bank=False)
-    if a.json:
-        print(json.dumps(rows))
-        return
-    print(f"{'what':40s} {'steps/s':>14s} {'x MiniGrid':>11s}")
-    for k, v in rows.items():
-        print(f"{k:40s} {v:14,.0f} {v / mg:11.0f}")
-    print(f"jax {jax.__version__} on {jax.devices()[0].platform}")
+    report(rows, "minigrid_empty_20x20_single", "steps/s", a.json, digits=0)
+    if not a.json:
+        print(f"jax {jax.__version__} on {jax.devices()[0].platform}")
 
 
 if __name__ == "__main__":

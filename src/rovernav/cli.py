@@ -204,22 +204,32 @@ def _print_table(title: str, rows: dict[str, dict]) -> None:
     Console().print(t)
 
 
-def cmd_eval(a: Eval) -> int:
-    import jax
+def _check_source(run, controller, env) -> None:
+    """A command acts either from a trained run or from a named controller on an env."""
+    if (run is None) == (controller is None):
+        raise CliError("give either --run DIR or --env ENV --controller NAME")
+    if controller is not None and env is None:
+        raise CliError("--controller needs --env")
 
-    from rovernav.agents.common.driver import (
-        EVAL_KEY,
-        build_env,
-        load_run,
-        mean_metrics,
-    )
+
+def _controller(env_id: str, name: str, overrides: dict):
+    """(env, params, policy) for a controller on ``env_id``."""
+    from rovernav.agents.common.driver import build_env
     from rovernav.controllers import make_controller
-    from rovernav.evaluation.rollout import rollout, summarize
+
+    env, params = build_env(env_id, overrides)
+    try:
+        return env, params, make_controller(name, env, params)
+    except KeyError as e:
+        raise CliError(e.args[0]) from None
+
+
+def cmd_eval(a: Eval) -> int:
+    from rovernav.agents.common.driver import evaluate_policy, json_safe, load_run, mean_metrics
 
     if a.episodes < 1:
         raise CliError(f"--episodes must be >= 1, got {a.episodes}")
-    if (a.run is None) == (a.controller is None):
-        raise CliError("give either --run DIR or --env ENV --controller NAME")
+    _check_source(a.run, a.controller, a.env)
     if a.run is not None:
         run, state, _ = load_run(a.run)
         run.rc.eval_episodes = a.episodes
@@ -227,20 +237,10 @@ def cmd_eval(a: Eval) -> int:
         result = {**mean_metrics(per_seed), "per_seed": per_seed}
         label = f"{run.rc.agent} ({run.rc.seeds} seeds)"
     else:
-        if a.env is None:
-            raise CliError("--controller needs --env")
-        env, params = build_env(a.env, _env_overrides(a.density, a.env_set))
-        try:
-            pol = make_controller(a.controller, env, params)
-        except KeyError as e:
-            raise CliError(e.args[0]) from None
-        key = jax.random.PRNGKey(EVAL_KEY)
-        res = jax.jit(lambda k: rollout(env, params, pol, None, k, a.episodes))(key)
-        result = summarize(jax.device_get(res))
+        env, params, pol = _controller(a.env, a.controller, _env_overrides(a.density, a.env_set))
+        result = evaluate_policy(env, params, pol, None, a.episodes)
         label = a.controller
     if a.json:
-        from rovernav.agents.common.driver import json_safe
-
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
         _print_table("evaluation on fresh scenes", {label: result})
@@ -250,15 +250,13 @@ def cmd_eval(a: Eval) -> int:
 def cmd_render(a: Render) -> int:
     import jax
 
-    from rovernav.agents.common.driver import build_env, load_run
-    from rovernav.controllers import make_controller
+    from rovernav.agents.common.driver import load_run
     from rovernav.envs.mars.viewer import write_gif
     from rovernav.evaluation.rollout import record_episode
 
     if Path(a.out).suffix.lower() != ".gif":
         raise CliError(f"--out must name a .gif file, got {a.out}")
-    if (a.run is None) == (a.controller is None):
-        raise CliError("give either --run DIR or --env ENV --controller NAME")
+    _check_source(a.run, a.controller, a.env)
     if a.run is not None:
         run, state, _ = load_run(a.run)
         if not 0 <= a.seed < run.rc.seeds:
@@ -267,13 +265,7 @@ def cmd_render(a: Render) -> int:
         policy = run.agent.policy()
         pparams = jax.tree.map(lambda x: x[a.seed], state.params)
     else:
-        if a.env is None:
-            raise CliError("--controller needs --env")
-        env, params = build_env(a.env, {})
-        try:
-            policy = make_controller(a.controller, env, params)
-        except KeyError as e:
-            raise CliError(e.args[0]) from None
+        env, params, policy = _controller(a.env, a.controller, {})
         pparams = None
     rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)

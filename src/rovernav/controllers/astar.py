@@ -64,7 +64,7 @@ def astar_cost_to_go(obstacles: jax.Array, goal: jax.Array, source: jax.Array, m
 
 def astar_policy(env, env_params) -> Policy:
     """A* over ``env.obstacles(state)``; reads the privileged env state by design."""
-    moves = env._moves
+    moves = env.moves
 
     def init(key, params):
         h, w = env.height, env.width

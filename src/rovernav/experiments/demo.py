@@ -13,11 +13,11 @@ from pathlib import Path
 
 import jax
 
-from rovernav.agents.common.driver import EVAL_KEY, RunConfig, UserError, load_run, train
+from rovernav.agents.common.driver import RunConfig, UserError, evaluate_policy, load_run, train
 from rovernav.cli import _print_table, episode_frames
 from rovernav.controllers import make_controller
 from rovernav.envs.mars.viewer import write_gif
-from rovernav.evaluation.rollout import record_episode, rollout, summarize
+from rovernav.evaluation.rollout import record_episode
 
 ENV = "rovernav/Mars-10x10-v0"
 OUT = Path("demo_out")
@@ -40,11 +40,8 @@ def main() -> int:
         return 2
     env, params = run.env, run.eval_params
     rows = {"dqn-her x4": summary["mean"]}
-    key = jax.random.PRNGKey(EVAL_KEY)
     for name in ("random", "astar"):
-        pol = make_controller(name, env, params)
-        res = jax.jit(lambda k, pol=pol: rollout(env, params, pol, None, k, 1000))(key)
-        rows[name] = summarize(jax.device_get(res))
+        rows[name] = evaluate_policy(env, params, make_controller(name, env, params), None, 1000)
     _print_table("Mars 10x10, 1,000 fresh scenes (dqn-her: mean of 4 seeds; astar: full map)", rows)
     print(f"training wall clock {summary['wall_clock_s']:.1f} s")
     policy = run.agent.policy()

@@ -144,6 +144,13 @@ class Run:
         return out
 
 
+def evaluate_policy(env, params, policy, policy_params, episodes: int) -> dict[str, float]:
+    """Metrics of one policy on the evaluation scenes every agent and controller meets."""
+    key = jax.random.PRNGKey(EVAL_KEY)
+    fn = jax.jit(lambda k: rollout(env, params, policy, policy_params, k, episodes))
+    return summarize(jax.device_get(fn(key)))
+
+
 def mean_metrics(per_seed: list[dict[str, float]]) -> dict[str, float]:
     out = {}
     for k in METRIC_KEYS:

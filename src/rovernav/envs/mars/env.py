@@ -192,6 +192,11 @@ class MarsEnv(Env[MarsState, MarsParams]):
         self._keep = jnp.asarray(np.array(keep, np.uint32))
         self._scale = jnp.asarray([height, width], jnp.float32)
 
+    @property
+    def moves(self) -> jax.Array:
+        """int32 ``(n_actions, 2)``: (drow, dcol) of each action."""
+        return self._moves
+
     # -- parameters -------------------------------------------------------------------
     @property
     def default_params(self) -> MarsParams:
