@@ -1,4 +1,4 @@
-"""The ``rovernav`` command line: list, train, eval, render.
+"""The ``rovernav`` command line: list, train, eval, render, reproduce.
 
 Bad input ends with one line ``rovernav: error: ...`` on stderr and exit code 2.
 """
@@ -93,6 +93,31 @@ class Render:
     """Frames per second of the GIF."""
 
 
+@dataclass
+class Reproduce:
+    """Reproduce a paper's study: every table, with the paper's figures beside ours."""
+
+    study: tyro.conf.Positional[str]
+    """Study name (see STUDIES: gdh-dqn)."""
+    quick: bool = False
+    """Fewer seeds and steps, same code path (a few minutes)."""
+    seeds: int | None = None
+    """Seeds per cell (default 10; 2 with --quick)."""
+    out: Path | None = None
+    """Output folder (default results/<study>[-quick]); rerun to resume it."""
+    ray: str | None = None
+    """Run the cells as Ray tasks: `--ray` alone starts a local Ray instance, `--ray HOST:PORT`
+    joins a cluster."""
+    quiet: bool = False
+    """No progress bars."""
+
+
+#: Studies ``rovernav reproduce`` knows: name -> (module, description).
+STUDIES = {
+    "gdh-dqn": ("rovernav.experiments.gdh_dqn", "Zhou et al. 2024: Mars single- and multi-goal"),
+}
+
+
 class CliError(Exception):
     pass
 
@@ -119,6 +144,7 @@ def cmd_list(a: List) -> int:
                     "envs": list(ENV_SPECS),
                     "agents": list(AGENTS),
                     "controllers": list(CONTROLLERS),
+                    "studies": list(STUDIES),
                 }
             )
         )
@@ -136,6 +162,8 @@ def cmd_list(a: List) -> int:
         t.add_row("agent", k, s.description)
     for k, d in CONTROLLERS.items():
         t.add_row("controller", k, d)
+    for k, (_, d) in STUDIES.items():
+        t.add_row("study", k, d)
     Console().print(t)
     return 0
 
@@ -295,12 +323,36 @@ def episode_frames(env, params, rec) -> list:
     return frames
 
 
+def cmd_reproduce(a: Reproduce) -> int:
+    import importlib
+
+    if a.study not in STUDIES:
+        raise CliError(f"unknown study {a.study!r} (known: {', '.join(STUDIES)})")
+    if a.seeds is not None and a.seeds < 1:
+        raise CliError(f"--seeds must be >= 1, got {a.seeds}")
+    module = importlib.import_module(STUDIES[a.study][0])
+    out = a.out or Path("results") / (a.study + ("-quick" if a.quick else ""))
+    module.reproduce(out, a.seeds, a.quick, a.ray, progress=not a.quiet)
+    return 0
+
+
 COMMANDS = {
     "list": (List, cmd_list),
     "train": (Train, cmd_train),
     "eval": (Eval, cmd_eval),
     "render": (Render, cmd_render),
+    "reproduce": (Reproduce, cmd_reproduce),
 }
+
+
+def _ray_flag(argv: list[str]) -> list[str]:
+    """``--ray`` may come without a value (a local Ray instance): give it ``local``."""
+    out = list(argv)
+    for i, tok in enumerate(out):
+        if tok == "--ray" and (i + 1 == len(out) or out[i + 1].startswith("-")):
+            out.insert(i + 1, "local")
+            break
+    return out
 
 
 def _parse(argv):
@@ -343,7 +395,7 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     try:
-        args = _parse(argv)
+        args = _parse(_ray_flag(argv))
         for cls, fn in COMMANDS.values():
             if isinstance(args, cls):
                 return fn(args)

@@ -33,7 +33,20 @@ def _dqn_specs() -> dict[str, AgentSpec]:
     }
 
 
-AGENTS: dict[str, AgentSpec] = _dqn_specs()
+def _hdqn_specs() -> dict[str, AgentSpec]:
+    from rovernav.agents import hdqn
+
+    desc = {
+        "h-dqn": "H-DQN: meta-controller + goal-conditioned controller (Kulkarni et al. 2016)",
+        "gdh-dqn": "GDH-DQN: goal-driven two-layer DQN with hindsight in both layers",
+    }
+    return {
+        name: AgentSpec(name, hdqn.HDQNConfig, cfg, hdqn.make_train, desc[name])
+        for name, cfg in hdqn.AGENTS.items()
+    }
+
+
+AGENTS: dict[str, AgentSpec] = {**_dqn_specs(), **_hdqn_specs()}
 
 
 def get_agent(name: str) -> AgentSpec:

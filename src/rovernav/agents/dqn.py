@@ -349,6 +349,9 @@ class DQN:
         out["loss"] = jnp.nanmean(stats["loss"])
         out["epsilon"] = stats["epsilon"][-1]
         out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
+        # Per-block counts: the driver rebuilds the per-episode training curve from them.
+        curve_keys = ("episodes", "successes", "collisions", "timeouts")
+        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
         return ts, out
 
     # -- the learned policy through the common contract ---------------------------

@@ -154,6 +154,12 @@ def _mars(**kw):
     return MarsEnv(**kw)
 
 
+def _mars_multi(**kw):
+    from rovernav.envs.mars.multigoal import MarsMultiEnv
+
+    return MarsMultiEnv(**kw)
+
+
 ENV_SPECS: dict[str, EnvSpec] = {}
 for _h, _w in [(10, 10), (20, 20), (20, 30)]:
     _id = f"{NAMESPACE}/Mars-{_h}x{_w}-v0"
@@ -162,6 +168,13 @@ for _h, _w in [(10, 10), (20, 20), (20, 30)]:
         _mars,
         {"height": _h, "width": _w},
         f"Mars grid {_h}x{_w}, single goal, dense irregular obstacles (Zhou et al. 2024)",
+    )
+    _id = f"{NAMESPACE}/Mars-{_h}x{_w}-MultiGoal-v0"
+    ENV_SPECS[_id] = EnvSpec(
+        _id,
+        _mars_multi,
+        {"height": _h, "width": _w, "n_goals": 3},
+        f"Mars grid {_h}x{_w}, 3 goals to visit in any order (Zhou et al. 2024)",
     )
 
 

@@ -217,6 +217,32 @@ def _truncate_metrics(path: Path, last_chunk: int) -> None:
     os.replace(tmp, path)
 
 
+def _append_curve(curve: dict | None, new: dict) -> dict:
+    new = {k: np.asarray(v, np.int32) for k, v in new.items()}  # (seeds, blocks)
+    if curve is None:
+        return new
+    return {k: np.concatenate([curve[k], new[k]], axis=1) for k in new}
+
+
+def _save_curve(path: Path, curve: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **curve)
+    os.replace(tmp, path)
+
+
+def _load_curve(path: Path, blocks: int) -> dict | None:
+    """Per-block episode counts of the chunks a checkpoint covers (``blocks`` columns)."""
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            curve = {k: z[k][:, :blocks] for k in z.files}
+    except (OSError, ValueError, KeyError) as e:
+        raise UserError(f"{path} is not a valid training curve ({e})") from None
+    return curve
+
+
 def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
     """Rebuild a run from its folder and restore its last checkpoint."""
     run_dir = Path(run_dir)
@@ -311,6 +337,9 @@ def train(
         with open(metrics_path, "w", newline="") as f:
             csv.DictWriter(f, fieldnames=METRICS_FIELDS).writeheader()
 
+    curve_path = out / "curve.npz"
+    curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if resume else None
+
     t0 = time.perf_counter()
     stop = n_chunks if max_chunks is None else min(n_chunks, start_chunk + max_chunks)
     with Progress(
@@ -333,6 +362,9 @@ def train(
             rows = _metric_rows(c, m, rc.seeds, wall)
             with open(metrics_path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=METRICS_FIELDS).writerows(rows)
+            if "curve" in m:
+                curve = _append_curve(curve, m["curve"])
+                _save_curve(curve_path, curve)
             checkpoint.save(out / "checkpoint.npz", state, {"chunk": c, "wall_clock_s": wall})
             sr = np.nanmean([r["success_rate"] for r in rows])
             bar.update(task, advance=1, info=f"train success {sr:.2f}")

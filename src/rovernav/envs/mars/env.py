@@ -339,10 +339,28 @@ class MarsEnv(Env[MarsState, MarsParams]):
             return state.bits[state.pos[0], state.pos[1]]
         return params.bank.bits[state.scene, state.pos[0], state.pos[1]]
 
-    def step_env(self, key: jax.Array, state: MarsState, action: jax.Array, params: MarsParams):
+    def _move(self, state, action: jax.Array, params):
+        """The rover's move: ``(blocked, pos, trail)`` after ``action`` (no goal logic).
+
+        Shared with the multi-goal env; a blocked move leaves the rover and trail as they are.
+        """
         here = self._cell_bits(state, params)
         blocked = ((here >> self._move_bit[action]) & 1) == 1
         pos = jnp.where(blocked, state.pos, state.pos + self._moves[action])
+        trail = state.trail
+        if self.trail:
+            marked = state.trail | (jnp.uint32(1) << self._center_bit)
+            sh = self._shift[action]
+            moved = jnp.where(
+                sh >= 0,
+                jnp.right_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
+                jnp.left_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
+            )
+            trail = jnp.where(blocked, state.trail, moved & self._keep[action])
+        return blocked, pos, trail
+
+    def step_env(self, key: jax.Array, state: MarsState, action: jax.Array, params: MarsParams):
+        blocked, pos, trail = self._move(state, action, params)
         success = jnp.logical_and(~blocked, jnp.all(pos == state.goal))
         t = state.t + 1
         terminated = jnp.logical_or(success, blocked)
@@ -352,17 +370,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
             params.reward_goal,
             jnp.where(blocked, params.reward_collision, params.reward_step),
         ).astype(jnp.float32)
-        if self.trail:
-            marked = state.trail | (jnp.uint32(1) << self._center_bit)
-            sh = self._shift[action]
-            moved = jnp.where(
-                sh >= 0,
-                jnp.right_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
-                jnp.left_shift(marked, jnp.abs(sh).astype(jnp.uint32)),
-            )
-            trail = moved & self._keep[action]
-            state = state.replace(trail=jnp.where(blocked, state.trail, trail))
-        state = state.replace(pos=pos, t=t)
+        state = state.replace(pos=pos, t=t, trail=trail)
         info = {
             "is_success": success,
             "is_collision": blocked,

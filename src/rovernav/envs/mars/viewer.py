@@ -14,6 +14,33 @@ ROVER = np.array([30, 90, 220], np.uint8)
 PATH = np.array([250, 230, 90], np.uint8)
 WINDOW = np.array([255, 255, 255], np.uint8)
 VISITED = np.array([150, 150, 150], np.uint8)
+INK = np.array([0, 0, 0], np.uint8)
+
+# 3x5 digits, row-major strings, for the visiting order drawn into goal cells.
+_DIGITS = {
+    1: "010110010010111",
+    2: "111001111100111",
+    3: "111001111001111",
+    4: "101101111001001",
+    5: "111100111001111",
+    6: "111100111101111",
+    7: "111001001001001",
+    8: "111101111101111",
+    9: "111101111001111",
+}
+
+
+def _draw_digit(big: np.ndarray, row: int, col: int, cell: int, digit: int) -> None:
+    """Draw ``digit`` (1..9) centred in grid cell (row, col) of the upscaled picture."""
+    if digit not in _DIGITS:
+        return
+    glyph = np.array([c == "1" for c in _DIGITS[digit]]).reshape(5, 3)
+    s = max(1, cell // 8)
+    g = np.kron(glyph, np.ones((s, s), bool))
+    top = row * cell + (cell - g.shape[0]) // 2
+    left = col * cell + (cell - g.shape[1]) // 2
+    patch = big[top : top + g.shape[0], left : left + g.shape[1]]
+    patch[g[: patch.shape[0], : patch.shape[1]]] = INK
 
 
 def render_state(
@@ -24,6 +51,7 @@ def render_state(
     cell: int = 16,
     goals: np.ndarray | None = None,
     visited: np.ndarray | None = None,
+    order: np.ndarray | None = None,
 ) -> np.ndarray:
     """RGB ``(H * cell, W * cell, 3)`` picture of one unbatched state.
 
@@ -61,6 +89,10 @@ def render_state(
     # Grid lines.
     big[::cell, :, :] = (big[::cell, :, :] * 0.85).astype(np.uint8)
     big[:, ::cell, :] = (big[:, ::cell, :] * 0.85).astype(np.uint8)
+    if order is not None:
+        for (row, col), k in zip(goal_list, np.asarray(order), strict=True):
+            if int(k) > 0:
+                _draw_digit(big, int(row), int(col), cell, int(k))
     return big
 
 

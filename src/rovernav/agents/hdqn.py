@@ -1,0 +1,688 @@
+"""H-DQN (Kulkarni et al. 2016) and GDH-DQN (Zhou et al. 2024), one implementation.
+
+Two layers of DQN on the multi-goal Mars world (``envs/mars/multigoal.py``):
+
+* The **high level** (meta-controller) picks a short-term goal among the *known position
+  nodes*: each task goal not yet visited, and the egocentric lattice of the 8 cells at
+  offsets ``(+-s, 0), (0, +-s), (+-s, +-s)`` (``s = waypoint_spacing``) that the rover's
+  window shows to be free. The paper does not define its nodes; a mapless rover knows only
+  the goals it was given and the cells it has seen, so these are the nodes (REFERENCE.md 1).
+  Its input is the occupancy and trail windows plus, per goal slot, the goal's offset from
+  the rover (scaled by the map size) and its visited flag. Invalid nodes are masked out of
+  both the greedy choice and the bootstrap max. It learns from the extrinsic return of its
+  option, an SMDP target ``R + gamma^tau max_a' Q(s', a')`` (tau = steps the option took).
+* The **low level** (controller) is a goal-conditioned DQN with the input of DQN-HER
+  (windows + subgoal offset) and an intrinsic reward: 0 on reaching its subgoal, -1 per
+  step, the env's -50 on a collision. It has ``option_steps`` steps for a task goal and
+  ``waypoint_steps`` for a lattice node; the option then ends and the high level chooses
+  again (from the new cell: this is what breaks the loops a memoryless flat policy falls
+  into). Reaching the subgoal or a collision is terminal for the low level; running out of
+  steps is a truncation and bootstraps.
+
+The number of high-level invocations is not fixed: the episode runs until every goal is
+visited, so it adapts to the number of goals (``n_goals`` of the env).
+
+Variants:
+
+* ``hdqn``: both layers learn from their own transitions only (the original H-DQN).
+* ``gdh``: hindsight in both layers. The low level relabels its subgoal with cells it
+  actually reached later in the same option (HER 'future', k = 4). The high level gets
+  HAC-style *hindsight actions*: a transition's action becomes the node whose cell the
+  option actually ended on (a goal slot before a lattice node), so it learns as if the
+  low level had been asked for what it did; and with probability ``k / (k + 1)`` its goal
+  set is relabelled with one cell the rover reached at the end of a later option of the
+  same episode (goal slot 0 = that cell, the others marked visited), with reward and
+  termination recomputed for it.
+
+Layout as ``dqn.py``: ``make_train`` returns pure ``init``/``train_chunk`` that the driver
+vmaps over seeds and jits once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from rovernav.agents.common import replay
+from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.networks import MLP
+from rovernav.envs.wrappers import AutoReset, VmapEnv
+
+#: Options of the high level that ``future`` relabelling looks ahead over.
+HI_HORIZON = 16
+#: Large negative for masked Q-values (finite so that 0 * it stays 0).
+MASKED = -1e9
+
+
+@dataclass(frozen=True)
+class HDQNConfig:
+    """Hyperparameters of both layers; defaults are the paper's where it gives them."""
+
+    variant: Literal["hdqn", "gdh"] = "gdh"
+    """``hdqn``: H-DQN; ``gdh``: GDH-DQN (hindsight in both layers)."""
+    total_steps: int = 300_000
+    """Environment steps per seed (over all parallel envs)."""
+    num_envs: int = 16
+    """Parallel environment copies per seed."""
+    buffer_size: int = 100_000
+    """Replay capacity of each layer in transitions (paper: 100,000)."""
+    batch_size: int = 128
+    """Minibatch size of each layer (paper: 128)."""
+    lr: float = 1e-3
+    """Adam learning rate of each layer (paper: 0.001)."""
+    gamma: float = 0.98
+    """Discount per environment step (paper: 0.98)."""
+    eps_start: float = 1.0
+    """Initial exploration rate of both layers (paper: 1)."""
+    eps_end: float = 0.0
+    """Final exploration rate (paper: 0)."""
+    exploration_fraction: float = 0.5
+    """Fraction of the run over which epsilon decays linearly."""
+    learning_starts: int = 2_000
+    """Environment steps collected before the first gradient step."""
+    gradient_steps: int = 2
+    """Low-level gradient steps per vector step."""
+    hi_gradient_steps: int = 1
+    """High-level gradient steps per vector step."""
+    target_update_interval: int = 250
+    """Gradient steps between hard target-network copies (each layer)."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden widths of the low-level Q-network."""
+    hi_hidden: tuple[int, ...] = (128, 128)
+    """Hidden widths of the high-level Q-network."""
+    max_grad_norm: float = 10.0
+    """Global gradient-norm clip."""
+    her_k: int = 4
+    """Relabelled samples per real one in each layer (paper: 4:1); ``gdh`` only."""
+    waypoints: bool = False
+    """Offer the lattice nodes as short-term goals too (off: the task goals only).
+
+    Measured on Mars 10x10 with 3 goals, 200k steps, 2 seeds, greedy success on 1,000 fresh
+    scenes: GDH-DQN 70.8 % with the lattice vs 87.0 % without; H-DQN 4.9 % with it vs
+    0.1 % without (its controller, without hindsight, learns only short hops). So GDH-DQN
+    uses the goals alone and H-DQN the lattice too: each baseline in its better form."""
+    retry_failed: bool = False
+    """Let the high level pick again the node whose option just ran out of steps (off: that
+    node is masked for one choice, so a low level stuck in a loop is sent elsewhere)."""
+    """Offer the lattice nodes as short-term goals (off: the task goals only)."""
+    waypoint_spacing: int = 2
+    """Offset (cells) of the lattice nodes; at most the window radius."""
+    option_steps: int = 0
+    """Low-level step budget for a task goal (0: H + W, the single-goal episode limit;
+    (H + W) // 2 gave 82.7 % instead of 87.0 %, and 5 steps 61.1 %, on 10x10)."""
+    waypoint_steps: int = 6
+    """Low-level step budget for a lattice node."""
+    chunk_steps: int = 20_000
+    """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
+    scene_bank: int = 16_384
+    """Training scenes pre-generated per run (0: generate at every reset)."""
+
+    def validate(self) -> None:
+        for name in (
+            "total_steps",
+            "num_envs",
+            "buffer_size",
+            "batch_size",
+            "target_update_interval",
+            "chunk_steps",
+            "waypoint_spacing",
+            "waypoint_steps",
+        ):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("gradient_steps", "hi_gradient_steps", "her_k", "scene_bank", "option_steps"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if self.lr <= 0:
+            raise ConfigError(f"lr must be > 0, got {self.lr}")
+        for name in ("eps_start", "eps_end", "exploration_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.buffer_size < self.num_envs:
+            raise ConfigError("buffer_size must be at least num_envs")
+        if any(h <= 0 for h in (*self.hidden, *self.hi_hidden)):
+            raise ConfigError("hidden widths must be > 0")
+
+    @property
+    def blocks_per_chunk(self) -> int:
+        return max(1, math.ceil(self.chunk_steps / self.num_envs))
+
+    @property
+    def steps_per_block(self) -> int:
+        return self.num_envs
+
+    @property
+    def num_chunks(self) -> int:
+        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.num_envs)))
+
+
+AGENTS = {
+    "h-dqn": HDQNConfig(variant="hdqn", waypoints=True),
+    "gdh-dqn": HDQNConfig(variant="gdh"),
+}
+
+
+@struct.dataclass
+class Learner:
+    params: Any  # online Q-network parameters
+    target: Any  # target Q-network parameters
+    opt_state: Any  # optax state
+    updates: jax.Array  # int32 (): gradient steps done
+
+
+@struct.dataclass
+class HiReplay:
+    """Per-copy time-ordered ring of options: column ``c`` holds copy ``c``'s options in
+    the order they ended, so 'future' relabelling can look down the column."""
+
+    data: Any  # pytree, leaves (capacity, num_envs, ...)
+    head: jax.Array  # int32 (num_envs,): next row to write per column
+    size: jax.Array  # int32 (num_envs,): rows written per column, at most capacity
+
+
+@struct.dataclass
+class Options:
+    """The running option of every env copy."""
+
+    action: jax.Array  # int32 (n,): high-level action (node index) of the running option
+    sub: jax.Array  # int32 (n, 2): its subgoal cell
+    left: jax.Array  # int32 (n,): low-level steps left
+    tau: jax.Array  # int32 (n,): steps taken so far
+    ret: jax.Array  # float32 (n,): discounted extrinsic return so far
+    start_obs: Any  # obs dict (n, ...) where the option began
+    need_new: jax.Array  # bool (n,): the high level must choose before the next step
+    failed: jax.Array  # int32 (n,): node whose option just ran out of steps, -1 if none
+
+
+@struct.dataclass
+class HDQNState:
+    lo: Learner  # controller
+    hi: Learner  # meta-controller
+    lo_buffer: replay.ReplayState  # low-level transitions, (capacity_t, num_envs, ...)
+    hi_buffer: HiReplay  # option transitions
+    opt: Options  # running options
+    env_state: Any  # batched env state (num_envs,)
+    obs: Any  # batched observation (num_envs, ...)
+    ep_len: jax.Array  # int32 (num_envs,)
+    key: jax.Array  # PRNG key
+    block: jax.Array  # int32 (): vector steps done
+
+    @property
+    def params(self) -> dict:
+        """Both layers' online parameters: what evaluation and the policy need."""
+        return {"lo": self.lo.params, "hi": self.hi.params}
+
+
+class HDQN:
+    """Built by ``make_train``; holds the pure functions of one configured run."""
+
+    def __init__(self, config: HDQNConfig, env, env_params):
+        config.validate()
+        if not hasattr(env, "n_goals"):
+            raise ConfigError(
+                f"{config.variant} needs a multi-goal Mars env (e.g. "
+                "rovernav/Mars-10x10-MultiGoal-v0)"
+            )
+        if config.waypoint_spacing > env.r:
+            raise ConfigError(
+                f"waypoint_spacing {config.waypoint_spacing} exceeds the window radius {env.r}"
+            )
+        self.cfg = config
+        self.env = env
+        self.env_params = env_params
+        self.k_goals = env.n_goals
+        s = config.waypoint_spacing
+        offs = [(-s, 0), (0, s), (s, 0), (0, -s), (-s, s), (s, s), (s, -s), (-s, -s)]
+        offs = offs if config.waypoints else []
+        self.offsets = jnp.asarray(offs, jnp.int32).reshape(-1, 2)
+        w, r = env.window, env.r
+        self.offset_bits = jnp.asarray([(dr + r) * w + dc + r for dr, dc in offs], jnp.int32)
+        self.n_hi = self.k_goals + len(offs)
+        self.n_lo = env.action_space(env_params).n
+        self.lo_net = MLP(tuple(config.hidden), self.n_lo)
+        self.hi_net = MLP(tuple(config.hi_hidden), self.n_hi)
+        self.tx = optax.chain(
+            optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.lr)
+        )
+        self.venv = VmapEnv(AutoReset(env), config.num_envs)
+        self.goal_steps = config.option_steps or (env.height + env.width)
+        self.lo_horizon = max(self.goal_steps, config.waypoint_steps)
+        self.capacity_t = max(2, config.buffer_size // config.num_envs)
+        self.hi_capacity = max(2, config.buffer_size // config.num_envs)
+        total = config.num_chunks * config.blocks_per_chunk
+        self.eps = optax.linear_schedule(
+            config.eps_start, config.eps_end, max(1, int(config.exploration_fraction * total))
+        )
+        self.learn_after = math.ceil(config.learning_starts / config.num_envs)
+        self._scale = jnp.asarray([env.height, env.width], jnp.float32)
+
+    # -- nodes and inputs -----------------------------------------------------------
+    def nodes(self, obs) -> tuple[jax.Array, jax.Array]:
+        """int32 ``(..., n_hi, 2)`` node cells and bool ``(..., n_hi)`` validity.
+
+        Goal slots first (valid while unvisited), then the lattice nodes (valid when the
+        window shows them free; out-of-map cells show as obstacles)."""
+        pos = obs["achieved_goal"].astype(jnp.int32)
+        goals = obs["goals"].astype(jnp.int32)
+        way = pos[..., None, :] + self.offsets
+        occ = jnp.take(obs["observation"], self.offset_bits, axis=-1)
+        cells = jnp.concatenate([goals, way], axis=-2)
+        valid = jnp.concatenate([obs["visited"] == 0, occ == 0], axis=-1)
+        return cells, valid
+
+    def hi_input(self, obs) -> jax.Array:
+        rel = (obs["goals"] - obs["achieved_goal"][..., None, :]) / self._scale
+        per_goal = jnp.concatenate([rel, obs["visited"][..., None].astype(jnp.float32)], -1)
+        flat = per_goal.reshape(*per_goal.shape[:-2], -1)
+        return jnp.concatenate([obs["observation"].astype(jnp.float32), flat], axis=-1)
+
+    def lo_obs(self, obs, sub) -> dict:
+        """The low level's goal dict: the subgoal as ``desired_goal``."""
+        return {
+            "observation": obs["observation"],
+            "achieved_goal": obs["achieved_goal"],
+            "desired_goal": sub.astype(jnp.float32),
+        }
+
+    def lo_q(self, params, lo_obs):
+        return self.lo_net.apply(params, self.env.goal_input(lo_obs))
+
+    def hi_q(self, params, obs, valid):
+        return jnp.where(valid, self.hi_net.apply(params, self.hi_input(obs)), MASKED)
+
+    def budget(self, action) -> jax.Array:
+        return jnp.where(action < self.k_goals, self.goal_steps, self.cfg.waypoint_steps)
+
+    # -- init -----------------------------------------------------------------------
+    def _learner(self, net, key, x) -> Learner:
+        params = net.init(key, x)
+        return Learner(params, params, self.tx.init(params), jnp.int32(0))
+
+    def init(self, key: jax.Array) -> HDQNState:
+        k_lo, k_hi, k_env, k_state = jax.random.split(key, 4)
+        n = self.cfg.num_envs
+        obs, env_state = self.venv.reset(k_env, self.env_params)
+        one = jax.tree.map(lambda x: x[0], obs)
+        zi, zf, zb = jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.float32), jnp.zeros(n, bool)
+        lo_obs = self.lo_obs(obs, obs["achieved_goal"].astype(jnp.int32))
+        lo_example = {
+            "obs": lo_obs,
+            "action": zi,
+            "terminated": zb,
+            "done": zb,
+            "collision": zb,
+            "next_obs": lo_obs,
+        }
+        hi_example = self._hi_transition(obs, zi, zf, zi, obs, zb, zb, zb)
+        hi_data = jax.tree.map(
+            lambda x: jnp.zeros((self.hi_capacity, *x.shape), x.dtype), hi_example
+        )
+        opts = Options(
+            action=zi,
+            sub=obs["achieved_goal"].astype(jnp.int32),
+            left=zi,
+            tau=zi,
+            ret=zf,
+            start_obs=obs,
+            need_new=jnp.ones(n, bool),
+            failed=jnp.full(n, -1, jnp.int32),
+        )
+        return HDQNState(
+            lo=self._learner(
+                self.lo_net, k_lo, self.env.goal_input(self.lo_obs(one, one["achieved_goal"]))
+            ),
+            hi=self._learner(self.hi_net, k_hi, self.hi_input(one)),
+            lo_buffer=replay.init(lo_example, self.capacity_t),
+            hi_buffer=HiReplay(hi_data, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32)),
+            opt=opts,
+            env_state=env_state,
+            obs=obs,
+            ep_len=zi,
+            key=k_state,
+            block=jnp.int32(0),
+        )
+
+    @staticmethod
+    def _hi_transition(obs, action, ret, tau, next_obs, terminated, collision, ep_done):
+        return {
+            "obs": obs,
+            "action": action,
+            "ret": ret,
+            "tau": tau,
+            "next_obs": next_obs,
+            "terminated": terminated,
+            "collision": collision,
+            "done": ep_done,
+        }
+
+    # -- acting ---------------------------------------------------------------------
+    def mask_failed(self, valid, failed):
+        """Drop the node that just failed, unless it is the only valid one."""
+        if self.cfg.retry_failed:
+            return valid
+        drop = jnp.arange(self.n_hi) == failed[..., None]
+        masked = valid & ~drop
+        return jnp.where(masked.any(-1, keepdims=True), masked, valid)
+
+    def _choose(self, params, obs, key, eps, failed):
+        """Epsilon-greedy node choice among the valid nodes, per copy."""
+        cells, valid = self.nodes(obs)
+        valid = self.mask_failed(valid, failed)
+        q = self.hi_q(params, obs, valid)
+        greedy = jnp.argmax(q, axis=-1)
+        k1, k2 = jax.random.split(key)
+        g = jax.random.gumbel(k1, valid.shape)
+        rand = jnp.argmax(jnp.where(valid, g, -jnp.inf), axis=-1)
+        explore = jax.random.uniform(k2, greedy.shape) < eps
+        a = jnp.where(explore, rand, greedy).astype(jnp.int32)
+        sub = jnp.take_along_axis(cells, a[..., None, None], axis=-2)[..., 0, :]
+        return a, sub
+
+    def _env_step(self, ts: HDQNState, eps):
+        cfg = self.cfg
+        n = cfg.num_envs
+        key, k_hi, k_act, k_rand, k_env = jax.random.split(ts.key, 5)
+        o = ts.opt
+        # 1. New options where the last one ended.
+        a_new, sub_new = self._choose(ts.hi.params, ts.obs, k_hi, eps, o.failed)
+        nn_ = o.need_new
+        keep = lambda new, old: jax.tree.map(
+            lambda a, b: jnp.where(nn_.reshape(-1, *([1] * (a.ndim - 1))), a, b), new, old
+        )
+        o = Options(
+            action=jnp.where(nn_, a_new, o.action),
+            sub=jnp.where(nn_[:, None], sub_new, o.sub),
+            left=jnp.where(nn_, self.budget(a_new), o.left),
+            tau=jnp.where(nn_, 0, o.tau),
+            ret=jnp.where(nn_, 0.0, o.ret),
+            start_obs=keep(ts.obs, o.start_obs),
+            need_new=jnp.zeros(n, bool),
+            failed=o.failed,
+        )
+        # 2. Low-level action.
+        lo_obs = self.lo_obs(ts.obs, o.sub)
+        greedy = jnp.argmax(self.lo_q(ts.lo.params, lo_obs), axis=-1).astype(jnp.int32)
+        rand = jax.random.randint(k_rand, (n,), 0, self.n_lo)
+        action = jnp.where(jax.random.uniform(k_act, (n,)) < eps, rand, greedy)
+        # 3. Env step.
+        obs, env_state, reward, term, trunc, info = self.venv.step(
+            k_env, ts.env_state, action, self.env_params
+        )
+        done = term | trunc
+        final = info["final_obs"]
+        collision = info["is_collision"]
+        reached = jnp.all(final["achieved_goal"].astype(jnp.int32) == o.sub, -1) & ~collision
+        left = o.left - 1
+        opt_end = reached | (left <= 0) | done
+        lo_next = self.lo_obs(final, o.sub)
+        lo_tr = {
+            "obs": lo_obs,
+            "action": action,
+            "terminated": reached | collision,
+            "done": opt_end,
+            "collision": collision,
+            "next_obs": lo_next,
+        }
+        # 4. Option bookkeeping; finished options go to the high-level replay.
+        ret = o.ret + (cfg.gamma ** o.tau.astype(jnp.float32)) * reward
+        tau = o.tau + 1
+        hi_tr = self._hi_transition(o.start_obs, o.action, ret, tau, final, term, collision, done)
+        hi_buf = self._hi_add(ts.hi_buffer, hi_tr, opt_end)
+        ran_out = opt_end & ~reached & ~done
+        failed = jnp.where(ran_out, o.action, jnp.where(opt_end, -1, o.failed))
+        o = o.replace(left=left, tau=tau, ret=ret, need_new=opt_end, failed=failed)
+        ep_len = ts.ep_len + 1
+        stats = {
+            "episodes": done.sum(),
+            "successes": (info["is_success"] & done).sum(),
+            "collisions": (collision & done).sum(),
+            "timeouts": trunc.sum(),
+            "episode_steps": jnp.where(done, ep_len, 0).sum(),
+            "options": opt_end.sum(),
+        }
+        ts = ts.replace(
+            lo_buffer=replay.add(ts.lo_buffer, lo_tr),
+            hi_buffer=hi_buf,
+            opt=o,
+            env_state=env_state,
+            obs=obs,
+            ep_len=jnp.where(done, 0, ep_len),
+            key=key,
+        )
+        return ts, stats
+
+    def _hi_add(self, buf: HiReplay, tr, mask) -> HiReplay:
+        cols = jnp.arange(mask.shape[0])
+        rows = buf.head
+
+        def write(d, x):
+            old = d[rows, cols]
+            m = mask.reshape(-1, *([1] * (x.ndim - 1)))
+            return d.at[rows, cols].set(jnp.where(m, x, old))
+
+        data = jax.tree.map(write, buf.data, tr)
+        head = jnp.where(mask, (buf.head + 1) % self.hi_capacity, buf.head)
+        size = jnp.where(mask, jnp.minimum(buf.size + 1, self.hi_capacity), buf.size)
+        return HiReplay(data, head, size)
+
+    # -- learning -------------------------------------------------------------------
+    def _step_learner(self, learner: Learner, loss_fn, batch):
+        loss, grads = jax.value_and_grad(loss_fn)(learner.params, learner.target, *batch)
+        upd, opt_state = self.tx.update(grads, learner.opt_state, learner.params)
+        params = optax.apply_updates(learner.params, upd)
+        updates = learner.updates + 1
+        sync = updates % self.cfg.target_update_interval == 0
+        target = jax.tree.map(lambda t, p: jnp.where(sync, p, t), learner.target, params)
+        return Learner(params, target, opt_state, updates), loss
+
+    def lo_batch(self, buf: replay.ReplayState, key):
+        """Low-level minibatch; ``gdh`` relabels subgoals with HER 'future' over options."""
+        cfg = self.cfg
+        k_idx, k_her = jax.random.split(key)
+        rows, cols = replay.sample_indices(buf, k_idx, cfg.batch_size)
+        b = replay.gather(buf, rows, cols)
+        obs, nobs = b["obs"], b["next_obs"]
+        g = obs["desired_goal"]
+        if cfg.variant == "gdh" and cfg.her_k > 0:
+            goals, relabel = replay.her_goals(
+                buf, k_her, rows, cols, self.lo_horizon, cfg.her_k / (cfg.her_k + 1)
+            )
+            g = jnp.where(relabel[:, None], goals, g)
+        obs = {**obs, "desired_goal": g}
+        nobs = {**nobs, "desired_goal": g}
+        reached = self.env.goal_reached(nobs["achieved_goal"], g) & ~b["collision"]
+        reward = self.env.compute_reward(nobs["achieved_goal"], g, b["collision"], self.env_params)
+        return obs, b["action"], reward, reached | b["collision"], nobs
+
+    def lo_loss(self, params, target, obs, action, reward, term, nobs):
+        q_next = self.lo_q(target, nobs).max(axis=-1)
+        y = reward + self.cfg.gamma * (1.0 - term.astype(jnp.float32)) * q_next
+        q = jnp.take_along_axis(self.lo_q(params, obs), action[:, None], axis=-1)[:, 0]
+        return optax.huber_loss(q, jax.lax.stop_gradient(y)).mean()
+
+    def hi_sample(self, buf: HiReplay, key):
+        """Indices ``(rows, cols)`` uniform over the filled options of each column."""
+        k1, k2 = jax.random.split(key)
+        b = self.cfg.batch_size
+        cols = jax.random.randint(k1, (b,), 0, buf.size.shape[0])
+        size = jnp.maximum(buf.size[cols], 1)
+        oldest = (buf.head[cols] - buf.size[cols]) % self.hi_capacity
+        rel = jnp.floor(jax.random.uniform(k2, (b,)) * size).astype(jnp.int32)
+        return (oldest + rel) % self.hi_capacity, cols
+
+    def hi_future_cells(self, buf: HiReplay, key, rows, cols):
+        """End cell of a uniformly chosen option at or after each sample, same episode."""
+        cap = self.hi_capacity
+        oldest = (buf.head[cols] - buf.size[cols]) % cap
+        rel = (rows - oldest) % cap
+        j = jnp.arange(HI_HORIZON)
+        look = (rows[:, None] + j[None, :]) % cap
+        valid = rel[:, None] + j[None, :] < buf.size[cols][:, None]
+        done = buf.data["done"][look, cols[:, None]] & valid
+        last_valid = jnp.minimum(buf.size[cols] - 1 - rel, HI_HORIZON - 1)
+        first_done = jnp.where(done.any(1), jnp.argmax(done, 1), last_valid)
+        end = jnp.minimum(first_done, last_valid)
+        off = jnp.floor(jax.random.uniform(key, rows.shape) * (end + 1)).astype(jnp.int32)
+        ach = buf.data["next_obs"]["achieved_goal"]
+        return ach[(rows + off) % cap, cols]
+
+    def relabel_hi(self, b, cell, relabel):
+        """The option transitions ``b`` with the goal set replaced by ``cell`` where
+        ``relabel``: slot 0 = cell, the other slots visited; reward and termination
+        recomputed (-1 per step, 0 on the step that reaches ``cell``, -50 on collision)."""
+        cfg = self.cfg
+        k = self.k_goals
+        obs, nobs = b["obs"], b["next_obs"]
+        end = nobs["achieved_goal"]
+        reached = jnp.all(end == cell, -1) & ~b["collision"]
+        goals = jnp.broadcast_to(cell[:, None, :], obs["goals"].shape)
+        vis0 = jnp.concatenate(
+            [jnp.zeros((cell.shape[0], 1), jnp.uint8), jnp.ones((cell.shape[0], k - 1), jnp.uint8)],
+            axis=-1,
+        )
+        vis1 = vis0.at[:, 0].set(reached.astype(jnp.uint8))
+        m = relabel[:, None]
+        m3 = relabel[:, None, None]
+        obs = {
+            **obs,
+            "goals": jnp.where(m3, goals, obs["goals"]),
+            "visited": jnp.where(m, vis0, obs["visited"]),
+        }
+        nobs = {
+            **nobs,
+            "goals": jnp.where(m3, goals, nobs["goals"]),
+            "visited": jnp.where(m, vis1, nobs["visited"]),
+        }
+        tau = b["tau"].astype(jnp.float32)
+        p = self.env_params
+        last = cfg.gamma ** (tau - 1.0)
+        steps = jnp.where(cfg.gamma < 1.0, (1.0 - cfg.gamma**tau) / (1.0 - cfg.gamma + 1e-12), tau)
+        ret = p.reward_step * steps
+        ret = ret + jnp.where(reached, last * (p.reward_goal - p.reward_step), 0.0)
+        ret = ret + jnp.where(b["collision"], last * (p.reward_collision - p.reward_step), 0.0)
+        ret = jnp.where(relabel, ret, b["ret"])
+        term = jnp.where(relabel, reached | b["collision"], b["terminated"])
+        return obs, ret, term, nobs
+
+    def hindsight_action(self, obs, action, end_cell):
+        """The node the option actually ended on (first goal slot, then lattice node), or
+        the chosen action where it ended on none."""
+        cells, valid = self.nodes(obs)
+        match = jnp.all(cells == end_cell[:, None, :].astype(jnp.int32), -1) & valid
+        return jnp.where(match.any(-1), jnp.argmax(match, -1), action).astype(jnp.int32)
+
+    def hi_batch(self, buf: HiReplay, key):
+        cfg = self.cfg
+        k_idx, k_fut, k_mask = jax.random.split(key, 3)
+        rows, cols = self.hi_sample(buf, k_idx)
+        b = jax.tree.map(lambda d: d[rows, cols], buf.data)
+        obs, nobs, ret, term, action = (
+            b["obs"],
+            b["next_obs"],
+            b["ret"],
+            b["terminated"],
+            b["action"],
+        )
+        if cfg.variant == "gdh":
+            if cfg.her_k > 0:
+                cell = self.hi_future_cells(buf, k_fut, rows, cols)
+                relabel = jax.random.uniform(k_mask, rows.shape) < cfg.her_k / (cfg.her_k + 1)
+                obs, ret, term, nobs = self.relabel_hi(b, cell, relabel)
+            action = self.hindsight_action(obs, action, nobs["achieved_goal"])
+        disc = cfg.gamma ** b["tau"].astype(jnp.float32)
+        return obs, action, ret, disc, term, nobs
+
+    def hi_loss(self, params, target, obs, action, ret, disc, term, nobs):
+        _, valid_next = self.nodes(nobs)
+        q_next = self.hi_q(target, nobs, valid_next).max(axis=-1)
+        q_next = jnp.where(term | ~valid_next.any(-1), 0.0, q_next)
+        y = ret + disc * q_next
+        q = jnp.take_along_axis(
+            self.hi_net.apply(params, self.hi_input(obs)), action[:, None], axis=-1
+        )[:, 0]
+        return optax.huber_loss(q, jax.lax.stop_gradient(y)).mean()
+
+    def _block(self, ts: HDQNState, _):
+        cfg = self.cfg
+        eps = self.eps(ts.block)
+        ts, stats = self._env_step(ts, eps)
+        learn = ts.block >= self.learn_after
+        key, k_lo, k_hi = jax.random.split(ts.key, 3)
+
+        def lo_step(learner, k):
+            new, loss = self._step_learner(learner, self.lo_loss, self.lo_batch(ts.lo_buffer, k))
+            return jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, learner), loss
+
+        def hi_step(learner, k):
+            new, loss = self._step_learner(learner, self.hi_loss, self.hi_batch(ts.hi_buffer, k))
+            return jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, learner), loss
+
+        lo, hi = ts.lo, ts.hi
+        lo_loss = hi_loss = jnp.float32(jnp.nan)
+        if cfg.gradient_steps:
+            lo, losses = jax.lax.scan(lo_step, lo, jax.random.split(k_lo, cfg.gradient_steps))
+            lo_loss = jnp.where(learn, losses.mean(), jnp.nan)
+        if cfg.hi_gradient_steps:
+            hi, losses = jax.lax.scan(hi_step, hi, jax.random.split(k_hi, cfg.hi_gradient_steps))
+            hi_loss = jnp.where(learn, losses.mean(), jnp.nan)
+        stats["loss"] = lo_loss
+        stats["hi_loss"] = hi_loss
+        stats["epsilon"] = eps
+        return ts.replace(lo=lo, hi=hi, key=key, block=ts.block + 1), stats
+
+    def train_chunk(self, ts: HDQNState):
+        ts, stats = jax.lax.scan(self._block, ts, None, self.cfg.blocks_per_chunk)
+        curve_keys = ("episodes", "successes", "collisions", "timeouts")
+        out = {k: v.sum() for k, v in stats.items() if k not in ("loss", "hi_loss", "epsilon")}
+        out["loss"] = jnp.nanmean(stats["loss"])
+        out["hi_loss"] = jnp.nanmean(stats["hi_loss"])
+        out["epsilon"] = stats["epsilon"][-1]
+        out["env_steps"] = (ts.block * self.cfg.num_envs).astype(jnp.int32)
+        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
+        return ts, out
+
+    # -- the learned policy through the common contract ------------------------------
+    def policy(self):
+        from rovernav.evaluation.policy import Policy
+
+        def init(key, params):
+            return {
+                "params": params,
+                "sub": jnp.zeros(2, jnp.int32),
+                "left": jnp.int32(0),
+                "action": jnp.int32(-1),
+            }
+
+        def act(carry, obs, env_state, key):
+            params = carry["params"]
+            pos = obs["achieved_goal"].astype(jnp.int32)
+            reached = jnp.all(pos == carry["sub"])
+            new = (carry["left"] <= 0) | reached
+            failed = jnp.where(reached, -1, carry["action"])
+            cells, valid = self.nodes(obs)
+            valid = self.mask_failed(valid, failed)
+            a = jnp.argmax(self.hi_q(params["hi"], obs, valid)).astype(jnp.int32)
+            a = jnp.where(new, a, carry["action"])
+            sub = jnp.where(new, cells[a], carry["sub"])
+            left = jnp.where(new, self.budget(a), carry["left"])
+            q = self.lo_q(params["lo"], self.lo_obs(obs, sub))
+            action = jnp.argmax(q).astype(jnp.int32)
+            return action, {"params": params, "sub": sub, "left": left - 1, "action": a}
+
+        return Policy(name=self.cfg.variant, init=init, act=act)
+
+
+def make_train(config: HDQNConfig, env, env_params) -> HDQN:
+    """The configured two-layer learner; ``.init``/``.train_chunk`` are pure, vmappable."""
+    return HDQN(config, env, env_params)
+
+
+__all__ = ["AGENTS", "HDQN", "HDQNConfig", "HDQNState", "make_train"]

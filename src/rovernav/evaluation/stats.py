@@ -1,0 +1,44 @@
+"""Aggregation over seeds: mean, IQM and 95 % stratified bootstrap confidence intervals.
+
+Uses rliable (Agarwal et al. 2021): ``get_interval_estimates`` resamples runs within each
+task (stratified bootstrap); with one task per cell, as in our tables, that is the plain
+percentile bootstrap over seeds. Seeds whose value is NaN (e.g. mean steps of a seed with
+no success) are left out of that metric.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Bootstrap resamples (rliable's default is 50,000; 2,000 keeps a table under a second).
+REPS = 2000
+
+
+def aggregate(values, reps: int = REPS, seed: int = 0) -> dict[str, float]:
+    """``mean``, ``iqm``, ``ci_low``, ``ci_high`` (95 % CI of the mean) and ``n``."""
+    x = np.asarray(values, np.float64).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return {
+            "mean": float("nan"),
+            "iqm": float("nan"),
+            "ci_low": float("nan"),
+            "ci_high": float("nan"),
+            "n": 0,
+        }
+    from rliable import library as rly
+    from rliable import metrics
+
+    if n == 1 or np.all(x == x[0]):
+        m = float(x.mean())
+        return {"mean": m, "iqm": m, "ci_low": m, "ci_high": m, "n": n}
+
+    def agg(scores):
+        return np.array([metrics.aggregate_mean(scores), metrics.aggregate_iqm(scores)])
+
+    np.random.seed(seed)  # rliable draws from numpy's global generator
+    points, cis = rly.get_interval_estimates({"x": x[:, None]}, agg, reps=reps)
+    mean, iqm = (float(v) for v in points["x"])
+    lo, hi = (float(v) for v in cis["x"][:, 0])
+    return {"mean": mean, "iqm": iqm, "ci_low": lo, "ci_high": hi, "n": n}

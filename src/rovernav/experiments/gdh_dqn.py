@@ -1,0 +1,337 @@
+"""``rovernav reproduce gdh-dqn``: Zhou et al. (Aerospace 2024)'s two tables.
+
+* single-goal: DQN-HER, DQN, DQN-SHAPE on Mars 10x10 and 20x20 (highest / average success);
+* multi-goal: GDH-DQN, H-DQN, DQN-HER on 10x10, 20x20, 20x30 with 3 goals (highest success,
+  collision and timeout rates at that point, average success).
+
+Every cell trains ``seeds`` seeds; the tables give the mean over seeds with a 95 % bootstrap
+CI and the paper's figure beside it; the training-curve metrics follow REFERENCE.md
+(``evaluation/curves.py``), and every cell also reports its greedy policy on 1,000 fresh
+scenes (success, collision, timeout, mean steps, SPL).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rovernav.evaluation.curves import CURVE_METRICS, curve_metrics, episode_outcomes
+from rovernav.evaluation.curves import success_curve as _success_curve
+from rovernav.experiments import report
+from rovernav.experiments.runner import (
+    Cell,
+    cell_wall,
+    check_output,
+    check_ray_address,
+    run_cells,
+)
+
+NAME = "gdh-dqn"
+SINGLE_ENVS = ("10x10", "20x20")
+MULTI_ENVS = ("10x10", "20x20", "20x30")
+SINGLE_AGENTS = ("dqn-her", "dqn", "dqn-shape")
+MULTI_AGENTS = ("gdh-dqn", "h-dqn", "dqn-her")
+#: Environment steps per seed in the full reproduction (sized to fit 60 minutes on the
+#: 2-core reference machine with 10 seeds; REFERENCE.md gives no budget).
+FULL_STEPS = {"single-goal": 200_000, "multi-goal": 200_000}
+QUICK = {"total_steps": 10_000, "chunk_steps": 5_000, "scene_bank": 1024, "learning_starts": 1000}
+
+#: The paper's figures (percent): (table, size, agent) -> metric -> value.
+PAPER: dict[tuple[str, str, str], dict[str, float]] = {
+    ("single-goal", "10x10", "dqn-her"): {"highest": 94, "average": 75.5},
+    ("single-goal", "10x10", "dqn"): {"highest": 77, "average": 20.8},
+    ("single-goal", "10x10", "dqn-shape"): {"highest": 88, "average": 67.3},
+    ("single-goal", "20x20", "dqn-her"): {"highest": 81, "average": 63.6},
+    ("single-goal", "20x20", "dqn"): {"highest": 43, "average": 12.6},
+    ("single-goal", "20x20", "dqn-shape"): {"highest": 61, "average": 36.7},
+}
+for _size, _rows in {
+    "10x10": {
+        "gdh-dqn": (100, 0, 0, 90.3),
+        "h-dqn": (99, 0, 1, 71.0),
+        "dqn-her": (77, 8, 15, 45.9),
+    },
+    "20x20": {
+        "gdh-dqn": (93, 3, 4, 77.6),
+        "h-dqn": (81, 7, 12, 59.1),
+        "dqn-her": (64, 13, 23, 33.1),
+    },
+    "20x30": {
+        "gdh-dqn": (93, 2, 5, 68.9),
+        "h-dqn": (74, 10, 16, 49.9),
+        "dqn-her": (51, 20, 29, 27.7),
+    },
+}.items():
+    for _agent, (_hi, _col, _to, _avg) in _rows.items():
+        PAPER[("multi-goal", _size, _agent)] = {
+            "highest": _hi,
+            "collision_at_best": _col,
+            "timeout_at_best": _to,
+            "average": _avg,
+        }
+
+GREEDY = {
+    "success_rate": "greedy_success",
+    "collision_rate": "greedy_collision",
+    "timeout_rate": "greedy_timeout",
+    "mean_steps": "greedy_mean_steps",
+    "spl": "greedy_spl",
+}
+#: Metrics shown in percent.
+PERCENT = {
+    "highest",
+    "average",
+    "fluctuation",
+    "collision_at_best",
+    "timeout_at_best",
+    "greedy_success",
+    "greedy_collision",
+    "greedy_timeout",
+    "greedy_spl",
+}
+
+
+def env_id(table: str, size: str) -> str:
+    suffix = "-MultiGoal" if table == "multi-goal" else ""
+    return f"rovernav/Mars-{size}{suffix}-v0"
+
+
+def cells(seeds: int, quick: bool) -> list[Cell]:
+    out = []
+    for table, sizes, agents in (
+        ("single-goal", SINGLE_ENVS, SINGLE_AGENTS),
+        ("multi-goal", MULTI_ENVS, MULTI_AGENTS),
+    ):
+        cfg: dict[str, Any] = dict(QUICK) if quick else {"total_steps": FULL_STEPS[table]}
+        for size in sizes:
+            for agent in agents:
+                out.append(
+                    Cell(
+                        table=table,
+                        env_id=env_id(table, size),
+                        agent=agent,
+                        seeds=seeds,
+                        agent_config=cfg,
+                        eval_episodes=200 if quick else 1000,
+                    )
+                )
+    return out
+
+
+def size_of(env: str) -> str:
+    return env.split("Mars-")[1].split("-")[0]
+
+
+def cell_rows(out: Path, cell: Cell) -> tuple[list[dict[str, Any]], dict[str, list[np.ndarray]]]:
+    """Long-form rows of one finished cell and its per-seed success curves."""
+    d = out / "cells" / cell.name
+    summary = json.loads((d / "summary.json").read_text())
+    size = size_of(cell.env_id)
+    base = {"table": cell.table, "env": size, "agent": cell.agent}
+    rows = []
+    with np.load(d / "curve.npz", allow_pickle=False) as z:
+        counts = {k: z[k] for k in z.files}
+    curves = []
+    for s in range(cell.seeds):
+        outcomes = episode_outcomes(
+            *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
+        )
+        m = curve_metrics(outcomes)
+        curves.append(_success_curve(outcomes))
+        for k in CURVE_METRICS:
+            rows.append({**base, "metric": k, "seed": s, "value": m[k]})
+        greedy = summary["per_seed"][s]
+        for k, name in GREEDY.items():
+            v = greedy.get(k)
+            rows.append(
+                {**base, "metric": name, "seed": s, "value": float("nan") if v is None else v}
+            )
+    rows.append({**base, "metric": "wall_clock_s", "seed": "all", "value": cell_wall(d)})
+    return rows, {"curves": curves}
+
+
+def _fmt(values, metric):
+    scale = 100.0 if metric in PERCENT else 1.0
+    digits = 0 if metric == "convergence_episode" else 1
+    return report.fmt_cell(values, scale, digits)
+
+
+TABLE_COLUMNS = {
+    "single-goal": ["highest", "average", "fluctuation", "convergence_episode"],
+    "multi-goal": [
+        "highest",
+        "collision_at_best",
+        "timeout_at_best",
+        "average",
+        "fluctuation",
+        "convergence_episode",
+    ],
+}
+GREEDY_COLUMNS = [
+    "greedy_success",
+    "greedy_collision",
+    "greedy_timeout",
+    "greedy_mean_steps",
+    "greedy_spl",
+]
+
+
+def build_tables(
+    rows: list[dict[str, Any]], cell_list: list[Cell]
+) -> dict[str, tuple[list[str], list[list[str]]]]:
+    g = report.group(rows)
+    tables = {}
+    for table, cols in TABLE_COLUMNS.items():
+        header = ["scene", "agent"] + [f"{c} (paper)" for c in cols] + GREEDY_COLUMNS
+        body = []
+        for c in cell_list:
+            if c.table != table:
+                continue
+            size = size_of(c.env_id)
+            paper = PAPER.get((table, size, c.agent), {})
+            row = [size, c.agent]
+            for m in cols:
+                ours = _fmt(g.get((table, size, c.agent, m)), m)
+                p = paper.get(m)
+                row.append(f"{ours} ({p:g})" if p is not None else ours)
+            for m in GREEDY_COLUMNS:
+                row.append(_fmt(g.get((table, size, c.agent, m)), m))
+            body.append(row)
+        tables[table] = (header, body)
+    return tables
+
+
+def collect(out: Path, cell_list: list[Cell]):
+    rows: list[dict[str, Any]] = []
+    panels: dict[str, dict[str, dict[str, list[np.ndarray]]]] = {}
+    walls = {}
+    for c in cell_list:
+        r, extra = cell_rows(out, c)
+        rows += r
+        panels.setdefault(c.table, {}).setdefault(size_of(c.env_id), {})[c.agent] = extra["curves"]
+        walls[c.name] = next(x["value"] for x in r if x["metric"] == "wall_clock_s")
+    return rows, panels, walls
+
+
+DEFINITIONS = """\
+Definitions (REFERENCE.md section 1). The training curve is the success rate over a rolling
+window of 100 training episodes (epsilon-greedy, as trained). *highest* = its maximum;
+*average* = its mean over the whole run; *fluctuation* = max - min over the last 20 % of the
+run's episodes; *convergence_episode* = first episode where it reaches 90 % of its final
+value; *collision_at_best* / *timeout_at_best* = the rolling collision and timeout rates at
+the episode of the highest success. *greedy_** = the final greedy policy on 1,000 fresh
+scenes (the same scenes for every agent): success, collision and timeout rates, mean steps
+of the successful episodes, and SPL (Anderson et al. 2018; for multi-goal the shortest tour
+through all goals). Each cell: mean over seeds and 95 % stratified bootstrap CI (rliable,
+2,000 resamples), in percent for rates; the paper's figure in parentheses.
+"""
+
+
+def write_report(
+    out: Path,
+    settings: dict[str, Any],
+    cell_list: list[Cell],
+    rows,
+    panels,
+    walls,
+    total_wall: float,
+) -> str:
+    tables = build_tables(rows, cell_list)
+    figs = {}
+    for table, by_size in panels.items():
+        path = out / f"curves-{table}.png"
+        report.plot_curves(path, by_size, f"{NAME}: {table} training success (mean, 95 % CI)")
+        figs[table] = path.name
+    parts = [
+        f"# rovernav reproduce {NAME}",
+        "",
+        f"Settings: {json.dumps(settings)}",
+        "",
+        f"Machine: {report.machine_line()}",
+        "",
+        f"Wall-clock of this reproduction's cells: {sum(walls.values()):.0f} s in total "
+        f"(this invocation: {total_wall:.0f} s).",
+        "",
+    ]
+    for table, (header, body) in tables.items():
+        parts += [
+            f"## {table}",
+            "",
+            report.markdown_table(header, body),
+            "",
+            f"![{table}]({figs.get(table, '')})",
+            "",
+        ]
+    parts += [
+        "## Wall-clock per cell",
+        "",
+        report.markdown_table(["cell", "seconds"], [[k, f"{v:.0f}"] for k, v in walls.items()]),
+        "",
+    ]
+    parts += ["## Definitions", "", DEFINITIONS]
+    text = "\n".join(parts)
+    (out / "report.md").write_text(text)
+    return text
+
+
+def print_tables(rows, cell_list: list[Cell]) -> None:
+    """A compact console view: mean over seeds (paper) per metric; report.md has the CIs."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from rovernav.evaluation.stats import aggregate
+
+    g = report.group(rows)
+    console = Console()
+    for table, cols in TABLE_COLUMNS.items():
+        cols = [
+            c for c in cols if c in ("highest", "average", "collision_at_best", "timeout_at_best")
+        ]
+        t = Table(title=f"{NAME} {table}: ours, mean of seeds (paper), %")
+        for h in ["scene", "agent", *cols, "greedy_success"]:
+            t.add_column(h.replace("_at_best", "@best"), justify="right")
+        for c in cell_list:
+            if c.table != table:
+                continue
+            size = size_of(c.env_id)
+            paper = PAPER.get((table, size, c.agent), {})
+            row = [size, c.agent]
+            for m in [*cols, "greedy_success"]:
+                v = g.get((table, size, c.agent, m))
+                ours = f"{100 * aggregate(v)['mean']:.1f}" if v else "-"
+                row.append(f"{ours} ({paper[m]:g})" if m in paper else ours)
+            t.add_row(*row)
+        console.print(t)
+
+
+def reproduce(
+    out: Path, seeds: int | None, quick: bool, ray_address: str | None, progress: bool = True
+) -> dict[str, Any]:
+    from rovernav.agents.common.driver import UserError
+
+    n = seeds if seeds is not None else (2 if quick else 10)
+    if n < 1:
+        raise UserError(f"--seeds must be >= 1, got {n}")
+    settings = {"study": NAME, "quick": quick, "seeds": n}
+    check_output(out, settings)
+    if ray_address is not None:
+        check_ray_address(ray_address)
+    cell_list = cells(n, quick)
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / "study.json").exists():
+        (out / "study.json").write_text(json.dumps(settings) + "\n")
+    t0 = time.perf_counter()
+    run_cells(cell_list, out, ray_address, progress=progress)
+    total = time.perf_counter() - t0
+    rows, panels, walls = collect(out, cell_list)
+    report.write_results_csv(out / "results.csv", rows)
+    write_report(out, settings, cell_list, rows, panels, walls, total)
+    print_tables(rows, cell_list)
+    print(
+        f"wrote {out / 'results.csv'}, {out / 'report.md'} and the learning curves ({total:.0f} s)"
+    )
+    return {"rows": rows, "walls": walls, "wall_clock_s": total}

@@ -1,0 +1,196 @@
+"""The resumable cell runner behind every ``rovernav reproduce`` study.
+
+A study is a list of independent *cells* (one env, one agent, N seeds). Each cell is an
+ordinary training run (``agents/common/driver.py``) in ``OUT/cells/<cell>/``; a cell is
+finished when its ``summary.json`` exists. A killed reproduction restarts at the first
+unfinished cell: finished cells are reused, and an unfinished in-process cell resumes from
+its last checkpoint.
+
+Cells run in this process one after another, or, with ``ray_address``, as Ray tasks (a
+local Ray instance for ``"local"``, a cluster otherwise). A Ray task trains in a scratch
+folder on its worker and returns the cell's result files, which this process writes into
+``OUT/cells``; so workers need no shared filesystem, and a cell interrupted on a worker is
+run again from its start.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rovernav.agents.common.driver import RunConfig, UserError, train
+
+#: Files of a finished cell (the checkpoint stays behind: it is large and only for resume).
+RESULT_FILES = ("config.json", "metrics.csv", "curve.npz", "summary.json", "cell_wall.json")
+
+
+@dataclass(frozen=True)
+class Cell:
+    table: str  # which table of the study the cell belongs to
+    env_id: str  # registered env id
+    agent: str  # agent name
+    seeds: int  # seeds, trained together
+    agent_config: dict[str, Any] = field(default_factory=dict)  # config overrides
+    eval_episodes: int = 1000  # fresh scenes of the final greedy evaluation
+
+    @property
+    def name(self) -> str:
+        env = self.env_id.split("/")[-1]
+        return f"{self.table}__{env}__{self.agent}"
+
+    def run_config(self) -> RunConfig:
+        return RunConfig(
+            env_id=self.env_id,
+            agent=self.agent,
+            seeds=self.seeds,
+            agent_config=dict(self.agent_config),
+            eval_episodes=self.eval_episodes,
+        )
+
+
+def cell_done(out: Path, cell: Cell) -> bool:
+    return (out / "cells" / cell.name / "summary.json").exists()
+
+
+def check_output(out: Path, settings: dict[str, Any]) -> None:
+    """Refuse an output folder that holds something else (before anything is written)."""
+    marker = out / "study.json"
+    if marker.exists():
+        try:
+            have = json.loads(marker.read_text())
+        except ValueError:
+            raise UserError(f"{marker} is not valid JSON; choose another --out") from None
+        if have != settings:
+            diff = sorted(k for k in set(have) | set(settings) if have.get(k) != settings.get(k))
+            raise UserError(
+                f"{out} holds a reproduction with other settings ({', '.join(diff)}); "
+                "choose another --out or repeat the same options to resume it"
+            )
+    elif out.exists() and any(out.iterdir()):
+        raise UserError(f"output folder {out} is not empty and holds no reproduction")
+
+
+def check_ray_address(address: str) -> None:
+    """A quick TCP check so that an unreachable cluster fails in seconds, in one line."""
+    if address in ("local", "auto"):
+        return
+    host_port = address.split("://")[-1]
+    host, _, port = host_port.rpartition(":")
+    if not host or not port.isdigit():
+        raise UserError(f"--ray: {address!r} is not HOST:PORT (or 'local')")
+    try:
+        with socket.create_connection((host, int(port)), timeout=3.0):
+            pass
+    except OSError as e:
+        raise UserError(f"--ray: cannot reach a Ray cluster at {address} ({e})") from None
+
+
+def _train_cell_files(cell_dict: dict[str, Any]) -> dict[str, bytes]:
+    """Train one cell in a scratch folder; its result files as bytes (the Ray task)."""
+    cell = Cell(**cell_dict)
+    with tempfile.TemporaryDirectory(prefix="rovernav-cell-") as tmp:
+        run_dir = Path(tmp) / "run"
+        t0 = time.perf_counter()
+        train(cell.run_config(), run_dir, progress=False)
+        _write_wall(run_dir, time.perf_counter() - t0)
+        return {name: (run_dir / name).read_bytes() for name in RESULT_FILES}
+
+
+def _write_wall(run_dir: Path, seconds: float) -> None:
+    """Whole-cell wall-clock (scene bank, compile, training, evaluation), beside the
+    training-loop time that ``summary.json`` holds."""
+    (run_dir / "cell_wall.json").write_text(json.dumps({"wall_clock_s": seconds}) + "\n")
+
+
+def cell_wall(run_dir: Path) -> float:
+    """Seconds the cell took (this attempt), or its training loop's if not recorded."""
+    p = run_dir / "cell_wall.json"
+    if p.exists():
+        return float(json.loads(p.read_text())["wall_clock_s"])
+    return float(json.loads((run_dir / "summary.json").read_text())["wall_clock_s"])
+
+
+def _write_cell_files(out: Path, cell: Cell, files: dict[str, bytes]) -> None:
+    """Put a cell's files in place; ``summary.json`` last, so a cell is whole or absent."""
+    final = out / "cells" / cell.name
+    tmp = out / "cells" / (cell.name + ".incoming")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name, data in files.items():
+        (tmp / name).write_bytes(data)
+    if final.exists():
+        shutil.rmtree(final)  # an unfinished attempt of the same cell
+    os.replace(tmp, final)
+
+
+def run_cells(
+    cells: list[Cell],
+    out: Path,
+    ray_address: str | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict[str, float]:
+    """Run every unfinished cell; returns the wall-clock of the cells run now."""
+    todo = [c for c in cells if not cell_done(out, c)]
+    for c in cells:
+        if c not in todo:
+            log(f"  reuse   {c.name} (finished earlier)")
+    walls: dict[str, float] = {}
+    if not todo:
+        return walls
+    if ray_address is None:
+        for i, c in enumerate(todo):
+            cell_dir = out / "cells" / c.name
+            resume = (cell_dir / "checkpoint.npz").exists()
+            t0 = time.perf_counter()
+            log(f"  [{i + 1}/{len(todo)}] {c.name}{' (resume)' if resume else ''}")
+            if cell_dir.exists() and not resume:
+                shutil.rmtree(cell_dir)  # started but no checkpoint yet: nothing to keep
+            train(c.run_config(), cell_dir, resume=resume, progress=progress)
+            walls[c.name] = time.perf_counter() - t0
+            _write_wall(cell_dir, walls[c.name])
+        return walls
+    return _run_cells_ray(todo, out, ray_address, log)
+
+
+def _run_cells_ray(todo: list[Cell], out: Path, address: str, log) -> dict[str, float]:
+    check_ray_address(address)
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--ray needs the ray package (pip install ray)") from None
+    try:
+        if address == "local":
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        else:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, RuntimeError, ValueError) as e:
+        raise UserError(f"--ray: cannot start or join Ray at {address} ({e})") from None
+    walls: dict[str, float] = {}
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(_train_cell_files)
+        t0 = time.perf_counter()
+        refs = {task.remote(asdict(c)): c for c in todo}
+        log(f"  {len(refs)} cells sent to Ray at {address}")
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            c = refs[ready[0]]
+            try:
+                files = ray.get(ready[0])
+            except Exception as e:  # a failed task: keep the others, report this one
+                raise UserError(f"cell {c.name} failed on Ray: {str(e).splitlines()[0]}") from None
+            _write_cell_files(out, c, files)
+            walls[c.name] = time.perf_counter() - t0
+            log(f"  done    {c.name} ({len(todo) - len(pending)}/{len(todo)})")
+    finally:
+        ray.shutdown()
+    return walls

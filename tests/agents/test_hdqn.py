@@ -1,0 +1,168 @@
+"""H-DQN / GDH-DQN: hindsight at both levels value by value, and learning tiny tasks."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rovernav.agents.common import replay
+from rovernav.agents.hdqn import HDQNConfig, HiReplay, make_train
+from rovernav.envs.mars.multigoal import MarsMultiEnv
+from rovernav.evaluation.rollout import rollout, summarize
+
+G = 0.98
+
+
+def agent(variant="gdh", **kw):
+    env = MarsMultiEnv(5, 5, n_goals=2)
+    cfg = HDQNConfig(variant=variant, num_envs=1, batch_size=64, gamma=G, **kw)
+    return make_train(cfg, env, env.default_params), env
+
+
+def obs_batch(pos, goals, visited):
+    n = len(pos)
+    return {
+        "observation": jnp.zeros((n, 50), jnp.uint8),
+        "achieved_goal": jnp.asarray(pos, jnp.float32),
+        "desired_goal": jnp.asarray([g[0] for g in goals], jnp.float32),
+        "goals": jnp.asarray(goals, jnp.float32),
+        "visited": jnp.asarray(visited, jnp.uint8),
+    }
+
+
+def test_high_level_goal_relabel_by_hand():
+    ag, _ = agent()
+    goals = [[(4, 4), (0, 4)]] * 3
+    start = obs_batch([(0, 0)] * 3, goals, [[0, 0]] * 3)
+    end = obs_batch([(2, 1), (2, 1), (2, 1)], goals, [[0, 0]] * 3)
+    b = {
+        "obs": start,
+        "next_obs": end,
+        "ret": jnp.array([-7.0, -7.0, -7.0]),
+        "tau": jnp.array([3, 3, 3], jnp.int32),
+        "terminated": jnp.array([False, False, True]),
+        "collision": jnp.array([False, False, True]),
+    }
+    # Row 0: relabelled with the cell it ended on; row 1: with another cell; row 2: a
+    # collision, relabelled with its end cell.
+    cell = jnp.array([[2, 1], [3, 3], [2, 1]], jnp.float32)
+    obs, ret, term, nobs = ag.relabel_hi(b, cell, jnp.array([True, True, True]))
+    # Rewards -1, -1, then 0 on reaching: -1 - G; not reached: -(1 + G + G^2);
+    # collision on the third step: -1 - G - 50 G^2.
+    np.testing.assert_allclose(ret, [-1 - G, -(1 + G + G**2), -1 - G - 50 * G**2], rtol=1e-6)
+    np.testing.assert_array_equal(term, [True, False, True])
+    np.testing.assert_array_equal(obs["goals"][0], [[2, 1], [2, 1]])
+    np.testing.assert_array_equal(obs["visited"], [[0, 1]] * 3)  # slot 0 the only goal left
+    np.testing.assert_array_equal(nobs["visited"], [[1, 1], [0, 1], [0, 1]])
+    # Not relabelled: the stored values come back unchanged.
+    obs, ret, term, nobs = ag.relabel_hi(b, cell, jnp.array([False, False, False]))
+    np.testing.assert_array_equal(ret, b["ret"])
+    np.testing.assert_array_equal(term, b["terminated"])
+    np.testing.assert_array_equal(obs["goals"], start["goals"])
+
+
+def test_hindsight_action_is_the_node_reached():
+    ag, _ = agent()
+    o = obs_batch([(0, 0)] * 3, [[(4, 4), (0, 4)]] * 3, [[0, 0], [0, 0], [0, 1]])
+    end = jnp.array([[0, 4], [1, 1], [0, 4]])
+    a = ag.hindsight_action(o, jnp.array([0, 0, 0]), end)
+    # Ended on goal slot 1 -> action 1; on no node -> the chosen 0; on a visited goal
+    # (not a valid node) -> the chosen 0.
+    np.testing.assert_array_equal(a, [1, 0, 0])
+
+
+def test_high_level_future_cells_stay_in_the_episode():
+    ag, _ = agent()
+    cap = ag.hi_capacity
+    ends = jnp.zeros((cap, 1, 2), jnp.float32)
+    ends = ends.at[0, 0].set(jnp.array([1, 1.0])).at[1, 0].set(jnp.array([2, 2.0]))
+    ends = ends.at[2, 0].set(jnp.array([3, 3.0])).at[3, 0].set(jnp.array([4, 4.0]))
+    done = jnp.zeros((cap, 1), bool).at[2, 0].set(True)  # episode: options 0..2; then 3
+    data = {"next_obs": {"achieved_goal": ends}, "done": done}
+    buf = HiReplay(data, jnp.array([4]), jnp.array([4]))
+    rows = jnp.array([0] * 200 + [2] * 50 + [3] * 50)
+    cells = np.asarray(ag.hi_future_cells(buf, jax.random.PRNGKey(0), rows, jnp.zeros(300, int)))
+    first = {tuple(c) for c in cells[:200]}
+    assert first == {(1.0, 1.0), (2.0, 2.0), (3.0, 3.0)}  # never the next episode's (4, 4)
+    assert {tuple(c) for c in cells[200:250]} == {(3.0, 3.0)}
+    assert {tuple(c) for c in cells[250:]} == {(4.0, 4.0)}
+
+
+def test_low_level_relabel_within_options():
+    ag, env = agent(her_k=1_000_000)  # relabel (almost) every sample
+    cap = ag.capacity_t
+    # One column: an option of 3 steps (0,0)->(0,1)->(0,2)->(1,2) toward (4, 4), then a new
+    # option. ``done`` marks option ends, which bound the relabelling.
+    path = [(0, 1), (0, 2), (1, 2), (2, 2)]
+    prev = [(0, 0), (0, 1), (0, 2), (1, 2)]
+    n = len(path)
+
+    def lo(p):
+        return {
+            "observation": jnp.zeros((n, 1, 50), jnp.uint8),
+            "achieved_goal": jnp.asarray(p, jnp.float32)[:, None],
+            "desired_goal": jnp.full((n, 1, 2), 4.0),
+        }
+
+    data = {
+        "obs": lo(prev),
+        "action": jnp.ones((n, 1), jnp.int32),
+        "terminated": jnp.zeros((n, 1), bool),
+        "done": jnp.array([[False], [False], [True], [True]]),
+        "collision": jnp.zeros((n, 1), bool),
+        "next_obs": lo(path),
+    }
+    data = jax.tree.map(lambda x: jnp.zeros((cap, *x.shape[1:]), x.dtype).at[:n].set(x), data)
+    buf = replay.ReplayState(data, jnp.int32(n), jnp.int32(n))
+    obs, action, reward, term, nobs = ag.lo_batch(buf, jax.random.PRNGKey(1))
+    g = np.asarray(obs["desired_goal"])
+    ach = np.asarray(nobs["achieved_goal"])
+    start = np.asarray(obs["achieved_goal"])
+    for gi, ai, si, ri, ti in zip(g, ach, start, np.asarray(reward), np.asarray(term), strict=True):
+        row = prev.index(tuple(int(v) for v in si))
+        later = {path[j] for j in range(row, 3 if row < 3 else 4)}  # same option, not before
+        assert tuple(int(v) for v in gi) in later
+        hit = bool(np.all(gi == ai))
+        assert ri == (0.0 if hit else -1.0) and bool(ti) == hit
+
+
+def _learn(variant, **kw):
+    env = MarsMultiEnv(5, 5, n_goals=2)
+    params = env.make_params(density=0.1, min_goal_dist=2, max_goal_dist=6)
+    cfg = HDQNConfig(
+        variant=variant,
+        total_steps=40_000,
+        num_envs=8,
+        buffer_size=20_000,
+        hidden=(64, 64),
+        hi_hidden=(64, 64),
+        learning_starts=500,
+        chunk_steps=10_000,
+        scene_bank=0,
+        **kw,
+    )
+    ag = make_train(cfg, env, params)
+    ts = jax.jit(jax.vmap(ag.init))(jax.random.split(jax.random.PRNGKey(0), 2))
+    chunk = jax.jit(jax.vmap(ag.train_chunk))
+    for _ in range(cfg.num_chunks):
+        ts, m = chunk(ts)
+    pol = ag.policy()
+    fn = jax.jit(jax.vmap(lambda p: rollout(env, params, pol, p, jax.random.PRNGKey(5), 300)))
+    res = jax.device_get(fn(ts.params))
+    return [summarize(jax.tree.map(lambda x, s=s: x[s], res))["success_rate"] for s in range(2)]
+
+
+def test_random_policy_fails_the_tiny_scene():
+    from rovernav.controllers import random_policy
+
+    env = MarsMultiEnv(5, 5, n_goals=2)
+    params = env.make_params(density=0.1, min_goal_dist=2, max_goal_dist=6)
+    res = rollout(env, params, random_policy(env, params), None, jax.random.PRNGKey(5), 2000)
+    assert summarize(res)["success_rate"] < 0.05  # 1.7 % measured
+
+
+@pytest.mark.parametrize("variant, kw", [("gdh", {}), ("hdqn", {"waypoints": True})])
+def test_learns_a_tiny_multi_goal_scene(variant, kw):
+    ok = _learn(variant, **kw)
+    # Both seeds must visit both goals on most of 300 fresh scenes (random: under 5 %).
+    assert min(ok) >= 0.7, ok

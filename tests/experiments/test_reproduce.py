@@ -1,0 +1,131 @@
+"""The study runner: resumable cells, Ray equals in-process, the report's files."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rovernav.experiments.runner import Cell, run_cells
+
+TINY = {
+    "total_steps": 2000,
+    "chunk_steps": 1000,
+    "scene_bank": 64,
+    "hidden": [16],
+    "learning_starts": 200,
+    "buffer_size": 2000,
+}
+CELLS = [
+    Cell("single", "rovernav/Mars-10x10-v0", "dqn-her", 2, TINY, eval_episodes=40),
+    Cell("multi", "rovernav/Mars-10x10-MultiGoal-v0", "gdh-dqn", 2, TINY, eval_episodes=40),
+]
+
+
+def results(out, cell):
+    d = out / "cells" / cell.name
+    summary = json.loads((d / "summary.json").read_text())
+    with np.load(d / "curve.npz") as z:
+        curve = {k: z[k] for k in z.files}
+    return summary["per_seed"], curve
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    out = tmp_path_factory.mktemp("inproc")
+    run_cells(CELLS, out, progress=False, log=lambda s: None)
+    return out
+
+
+def test_ray_matches_in_process(in_process, tmp_path):
+    pytest.importorskip("ray")
+    run_cells(CELLS, tmp_path, ray_address="local", log=lambda s: None)
+    for c in CELLS:
+        a, ca = results(in_process, c)
+        b, cb = results(tmp_path, c)
+        assert a == b
+        for k in ca:
+            np.testing.assert_array_equal(ca[k], cb[k])
+
+
+def test_finished_cells_are_reused_and_unfinished_rerun(in_process, tmp_path):
+    import shutil
+
+    out = tmp_path / "study"
+    shutil.copytree(in_process, out)
+    first = out / "cells" / CELLS[0].name / "summary.json"
+    stamp = first.stat().st_mtime_ns
+    # The second cell "was killed": no summary, only what a run leaves before its end.
+    (out / "cells" / CELLS[1].name / "summary.json").unlink()
+    logs = []
+    walls = run_cells(CELLS, out, progress=False, log=logs.append)
+    assert list(walls) == [CELLS[1].name]
+    assert first.stat().st_mtime_ns == stamp
+    assert any("reuse" in line and CELLS[0].name in line for line in logs)
+    assert results(out, CELLS[1])[0] == results(in_process, CELLS[1])[0]
+
+
+def rovernav(*args):
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    return subprocess.run(
+        [sys.executable, "-m", "rovernav.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["reproduce", "no-such-study"], "unknown study 'no-such-study'"),
+        (["reproduce", "gdh-dqn", "--seeds", "0"], "--seeds must be >= 1"),
+        (["reproduce", "gdh-dqn", "--quick", "--ray", "127.0.0.1:1"], "cannot reach a Ray cluster"),
+        (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT"),
+    ],
+)
+def test_bad_input_one_line_exit_2(tmp_path, args, needle):
+    out = tmp_path / "out"
+    r = rovernav(*args, "--out", out)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rovernav: error:") and needle in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_partly_finished_folder_keeps_its_cells(in_process, tmp_path):
+    import shutil
+
+    out = tmp_path / "study"
+    shutil.copytree(in_process, out)
+    (out / "study.json").write_text(json.dumps({"study": "gdh-dqn", "quick": True, "seeds": 2}))
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    # Other settings than the folder's: refused; unreachable Ray: refused; nothing changes.
+    for args in (["--seeds", "3"], ["--seeds", "2", "--ray", "127.0.0.1:1"]):
+        r = rovernav("reproduce", "gdh-dqn", "--quick", "--out", out, *args)
+        assert r.returncode == 2 and r.stderr.startswith("rovernav: error:"), r.stderr
+    after = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert before == after
+
+
+def test_results_csv_long_form(tmp_path):
+    from rovernav.experiments import gdh_dqn
+
+    cells = [Cell("single-goal", "rovernav/Mars-10x10-v0", "dqn-her", 2, TINY, eval_episodes=40)]
+    run_cells(cells, tmp_path, progress=False, log=lambda s: None)
+    rows, panels, walls = gdh_dqn.collect(tmp_path, cells)
+    from rovernav.experiments import report
+
+    report.write_results_csv(tmp_path / "results.csv", rows)
+    with open(tmp_path / "results.csv") as f:
+        got = list(csv.DictReader(f))
+    assert list(got[0]) == ["table", "env", "agent", "metric", "seed", "value"]
+    metrics = {r["metric"] for r in got}
+    assert {"highest", "average", "greedy_success", "greedy_spl", "wall_clock_s"} <= metrics
+    assert {r["seed"] for r in got if r["metric"] == "highest"} == {"0", "1"}
+    text = gdh_dqn.write_report(tmp_path, {"quick": True}, cells, rows, panels, walls, 1.0)
+    assert "single-goal" in text and (tmp_path / "curves-single-goal.png").exists()
