@@ -178,6 +178,26 @@ for _h, _w in [(10, 10), (20, 20), (20, 30)]:
     )
 
 
+def _position(**kw):
+    from rovernav.envs.position import PositionEnv
+
+    return PositionEnv(**kw)
+
+
+# Khepera IV position control (Quiroga et al. 2022). Three targets TP1-TP3 in order:
+# gym.make(id, n_targets=3) on any of these ids.
+for _kind, _cont in [("", False), ("Continuous", True)]:
+    for _suffix, _obst in [("", False), ("-Obstacles", True)]:
+        _id = f"{NAMESPACE}/KheperaPosition{_kind}{_suffix}-v0"
+        ENV_SPECS[_id] = EnvSpec(
+            _id,
+            _position,
+            {"continuous": _cont, "obstacles": _obst},
+            f"Khepera IV position control, {'continuous (v, w)' if _cont else '3 discrete'} "
+            f"actions, {'obstacles' if _obst else 'no obstacles'} (Quiroga et al. 2022)",
+        )
+
+
 def make_env(env_id: str, **overrides) -> Env:
     """The functional env for a registered id (``overrides`` go to the constructor)."""
     if env_id not in ENV_SPECS:

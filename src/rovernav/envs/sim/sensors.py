@@ -1,0 +1,106 @@
+"""Range sensors on a disc robot: the Khepera IV infrared ring and a general LiDAR.
+
+Sensor rays start on the robot's rim (the sensors sit on the body's edge), point outwards
+along their mounting angle, and return the exact distance to the first obstacle
+(``geometry.ray_cast``). Angles are radians relative to the heading, counter-clockwise
+positive (left of the robot is +90 degrees).
+
+Khepera IV infrared ring
+    Eight sensors 45 degrees apart, in the order K-Team's library reports them and the
+    paper's authors index them: back-left, left, front-left, front, front-right, right,
+    back-right, back, i.e. at ``135, 90, 45, 0, -45, -90, -135, 180`` degrees. (The
+    authors' Braitenberg code reads index 3 as the front sensor and 1 / 5 as the sides,
+    which this order matches.) Range 0.2 m; a reading is ``(0.2 - r) / 0.2`` when an
+    obstacle is at ``r < 0.2`` m from the sensor, else 0, so 1 means contact
+    (REFERENCE.md section 3). Body radius 0.0704 m (140.8 mm diameter).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rovernav.envs.sim.geometry import Scene, ray_cast
+
+#: Mounting angles of the eight Khepera IV IR sensors (degrees from the heading, CCW).
+KHEPERA_IV_IR_ANGLES_DEG = (135.0, 90.0, 45.0, 0.0, -45.0, -90.0, -135.0, 180.0)
+#: Khepera IV body radius (m): the IR rays start here.
+KHEPERA_IV_BODY_RADIUS = 0.0704
+#: Khepera IV IR range (m) as modelled by the paper's environment.
+KHEPERA_IV_IR_RANGE = 0.2
+
+
+@jax.jit
+def ring_ranges(
+    scene: Scene,
+    pose: jax.Array,
+    angles: jax.Array,
+    body_radius: float,
+    max_range: float,
+) -> jax.Array:
+    """Distances (m) seen by sensors on the rim of a disc robot at ``pose`` (x, y, theta).
+
+    ``angles``: ``(S,)`` mounting angles (rad, relative to the heading). Each ray starts
+    ``body_radius`` from the centre along its angle. Returns float32 ``(S,)`` in
+    ``[0, max_range]``.
+    """
+    world = pose[2] + jnp.asarray(angles, jnp.float32)
+    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    return ray_cast(scene, rim, world, max_range)
+
+
+def ir_ranges(
+    scene: Scene,
+    pose: jax.Array,
+    ir_range: float = KHEPERA_IV_IR_RANGE,
+    body_radius: float = KHEPERA_IV_BODY_RADIUS,
+) -> jax.Array:
+    """float32 ``(8,)``: distance (m) from each Khepera IV IR sensor to the nearest
+    obstacle, ``ir_range`` when nothing is in range."""
+    angles = jnp.deg2rad(jnp.asarray(KHEPERA_IV_IR_ANGLES_DEG, jnp.float32))
+    return ring_ranges(scene, pose, angles, body_radius, ir_range)
+
+
+def ir_readings(
+    scene: Scene,
+    pose: jax.Array,
+    ir_range: float = KHEPERA_IV_IR_RANGE,
+    body_radius: float = KHEPERA_IV_BODY_RADIUS,
+) -> jax.Array:
+    """float32 ``(8,)`` in [0, 1]: ``(ir_range - r) / ir_range`` for an obstacle at
+    ``r < ir_range`` m, 0 when none (1 = touching)."""
+    r = ir_ranges(scene, pose, ir_range, body_radius)
+    return jnp.where(r < ir_range, (ir_range - r) / ir_range, 0.0).astype(jnp.float32)
+
+
+def lidar_angles(fov: float, n_beams: int) -> np.ndarray:
+    """float32 ``(n_beams,)`` beam angles (rad, relative to the heading) spread evenly over
+    ``fov`` rad centred on the heading (right to left). A full circle (``fov >= 2 pi``)
+    leaves out the duplicate end beam."""
+    if n_beams < 1:
+        raise ValueError(f"n_beams must be >= 1, got {n_beams}")
+    if n_beams == 1:
+        return np.zeros(1, np.float32)
+    full = fov >= 2.0 * np.pi - 1e-9
+    return np.linspace(-fov / 2, fov / 2, n_beams, endpoint=not full).astype(np.float32)
+
+
+@partial(jax.jit, static_argnames=("fov", "n_beams"))
+def lidar_scan(
+    scene: Scene,
+    pose: jax.Array,
+    fov: float,
+    n_beams: int,
+    max_range: float,
+    body_radius: float = 0.0,
+) -> jax.Array:
+    """float32 ``(n_beams,)`` ranges (m) of an ``n_beams`` LiDAR over ``fov`` rad.
+
+    ``fov`` and ``n_beams`` are static (they shape the output). ``body_radius`` > 0 puts
+    the scanner's rays on the rim of a disc robot instead of its centre.
+    """
+    angles = jnp.asarray(lidar_angles(fov, n_beams))
+    return ring_ranges(scene, pose, angles, body_radius, max_range)
