@@ -47,6 +47,10 @@ METRICS_FIELDS = [
 ]
 
 
+#: Scene banks already generated in this process (see ``Run._bank``).
+_BANKS: dict[tuple, object] = {}
+
+
 class UserError(Exception):
     """Bad input from a user: the CLI prints the message on one line and exits 2."""
 
@@ -112,8 +116,7 @@ class Run:
         size = self.cfg.scene_bank if bank_size is None else bank_size
         params = self.eval_params
         if size and hasattr(self.env, "make_bank"):
-            bank = self.env.make_bank(jax.random.PRNGKey(BANK_KEY), size, params)
-            params = params.replace(bank=bank)
+            params = params.replace(bank=self._bank(size, params))
         self.train_params = params
         try:
             self._agent = self.spec.make_train(self.cfg, self.env, params)
@@ -122,6 +125,16 @@ class Run:
         self.init = jax.jit(jax.vmap(self._agent.init))
         self.chunk = jax.jit(jax.vmap(self._agent.train_chunk))
         return self
+
+    def _bank(self, size: int, params):
+        """The training scene bank; cached per process, so the cells of a study that share
+        an env (one per agent) generate it once."""
+        key = (self.rc.env_id, json.dumps(self.rc.env_params, sort_keys=True), size)
+        if key not in _BANKS:
+            if len(_BANKS) >= 4:
+                _BANKS.pop(next(iter(_BANKS)))
+            _BANKS[key] = self.env.make_bank(jax.random.PRNGKey(BANK_KEY), size, params)
+        return _BANKS[key]
 
     @property
     def agent(self):
