@@ -53,12 +53,13 @@ def test_list_json():
     r = rovernav("list", "--json")
     assert r.returncode == 0
     d = json.loads(r.stdout)
-    assert set(d) == {"envs", "agents", "controllers"}
+    assert set(d) == {"envs", "agents", "controllers", "studies"}
     assert ENV in d["envs"] and "dqn-her" in d["agents"] and "astar" in d["controllers"]
+    assert "gdh-dqn" in d["agents"] and "gdh-dqn" in d["studies"]
 
 
 def test_help_on_every_command():
-    for cmd in ("list", "train", "eval", "render"):
+    for cmd in ("list", "train", "eval", "render", "reproduce"):
         r = rovernav(cmd, "--help")
         assert r.returncode == 0 and "usage" in r.stdout.lower()
 

@@ -115,6 +115,10 @@ class Reproduce:
 #: Studies ``rovernav reproduce`` knows: name -> (module, description).
 STUDIES = {
     "gdh-dqn": ("rovernav.experiments.gdh_dqn", "Zhou et al. 2024: Mars single- and multi-goal"),
+    "position-control": (
+        "rovernav.experiments.position_control",
+        "Quiroga et al. 2022: Khepera IV position control, DQN and DDPG vs classical",
+    ),
 }
 
 

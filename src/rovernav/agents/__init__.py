@@ -46,7 +46,58 @@ def _hdqn_specs() -> dict[str, AgentSpec]:
     }
 
 
-AGENTS: dict[str, AgentSpec] = {**_dqn_specs(), **_hdqn_specs()}
+def _ddpg_specs() -> dict[str, AgentSpec]:
+    from rovernav.agents import ddpg
+
+    desc = {"ddpg": "DDPG: actor-critic, soft targets, OU noise (Lillicrap et al. 2016)"}
+    return {
+        name: AgentSpec(name, ddpg.DDPGConfig, cfg, ddpg.make_train, desc[name])
+        for name, cfg in ddpg.AGENTS.items()
+    }
+
+
+def _khepera_specs() -> dict[str, AgentSpec]:
+    """DQN as Quiroga et al. (2022) trained it for Khepera IV position control.
+
+    The network 12-512-512-256-3 is REFERENCE.md's (from the authors' public environment);
+    the paper's text gives no other DQN setting, so the rest follows the authors' public
+    training script (Fco-Quiroga/gym-kheperaposition, ``DQN_training.ipynb``, keras-rl):
+    Adam lr 1.5e-4, replay 600,000, epsilon 1 -> 0.1 linearly over 600,000 of 800,000
+    steps, 10,000 warm-up steps, and keras-rl's defaults gamma 0.99, batch 32, one gradient
+    step per env step (16 per vector step of 16 envs). Its soft target update of rate 0.01
+    per step becomes a hard copy every 100 gradient steps (the same time constant): this
+    DQN has hard copies only. The loss stays this DQN's Huber loss.
+    """
+    from rovernav.agents import dqn
+
+    cfg = dqn.DQNConfig(
+        variant="dqn",
+        hidden=(512, 512, 256),
+        total_steps=800_000,
+        num_envs=16,
+        buffer_size=600_000,
+        batch_size=32,
+        lr=1.5e-4,
+        gamma=0.99,
+        eps_start=1.0,
+        eps_end=0.1,
+        exploration_fraction=0.75,
+        learning_starts=10_000,
+        train_freq=1,
+        gradient_steps=16,
+        target_update_interval=100,
+        scene_bank=0,
+    )
+    desc = "DQN of Quiroga et al. 2022 (Khepera position control): 512-512-256, lr 1.5e-4"
+    return {"dqn-khepera": AgentSpec("dqn-khepera", dqn.DQNConfig, cfg, dqn.make_train, desc)}
+
+
+AGENTS: dict[str, AgentSpec] = {
+    **_dqn_specs(),
+    **_hdqn_specs(),
+    **_ddpg_specs(),
+    **_khepera_specs(),
+}
 
 
 def get_agent(name: str) -> AgentSpec:

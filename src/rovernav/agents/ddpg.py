@@ -1,0 +1,508 @@
+"""DDPG (Lillicrap et al., ICLR 2016) for continuous-action envs, in one file.
+
+The algorithm as Quiroga et al. (Appl. Sci. 2022) use it for Khepera IV position control
+(their Algorithm 2):
+
+* a deterministic **actor** ``mu(s)`` and a **critic** ``Q(s, a)``, each with a **target**
+  copy that follows it by soft updates ``theta' <- tau theta + (1 - tau) theta'`` after
+  every gradient step;
+* the critic regresses on ``y = r + gamma (1 - terminated) Q'(s', mu'(s'))`` (mean squared
+  error); termination (goal, failure) cuts the bootstrap, truncation (time limit) does
+  not: its ``s'`` is the real final observation (``info["final_obs"]``);
+* the actor climbs ``Q(s, mu(s))`` (the deterministic policy gradient), through the
+  critic just updated;
+* exploration adds Ornstein-Uhlenbeck (default) or Gaussian noise to the actor's action;
+  the OU process restarts at zero with every episode;
+* uniform replay (``agents/common/replay.py``).
+
+Actions. The actor works in a normalised box ``u in [-1, 1]^n`` and the env sees
+``low + (u + 1) (high - low) / 2`` with the bounds read from the env's action space. Each
+output unit is squashed by a sigmoid or a tanh: for the Khepera, ``v = v_max sigmoid(z)``
+in ``[0, v_max]`` and ``w = w_max tanh(z)`` in ``[-w_max, w_max]``, the paper's actor.
+Noise is added in the normalised box (a fraction of each half-range) and clipped to it, so
+one sigma suits v (0.05 m/s) and w (0.79 rad/s) alike. The critic also sees ``u``.
+
+Observations are scaled to ``[-1, 1]`` with the observation space's bounds
+(``normalize_obs``) where they are finite: the Khepera's previous speed lives in
+[0, 0.05] m/s beside a bearing in [-pi, pi], and raw inputs that far apart in scale slow
+the first layer's learning. The authors fed raw observations; this is rovernav's choice.
+
+Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
+any other DDPG setting. The defaults below are those of the authors' public training
+script (Fco-Quiroga/gym-kheperaposition, ``Examples/Entrenamiento/DDPG_training.ipynb``,
+keras-rl): actor 12-512-512-512-2 (sigmoid v, tanh w), critic with the observation through
+512 units, the action joined there, then 512-512-1; Adam lr 5e-5 for both with gradient
+norm clip 1 (keras ``clipnorm``, per tensor; here the global norm); gamma 0.99;
+tau 0.001; replay 800,000; OU theta 0.15, sigma 0.3, dt 0.01; 10,000 warm-up steps;
+batch 32 (keras-rl's default); one gradient step per env step; 800,000 steps. Two
+differences: keras-rl adds its OU noise in raw action units (sigma 0.3 m/s on a 0.05 m/s
+speed), here it is in the normalised box; and the final layers start uniform in
+``+-final_init`` (Lillicrap's 3e-3) where the authors started the sigmoid unit at U(0.6, 1)
+(full speed at first).
+
+Layout as ``dqn.py`` (PureJaxRL): ``make_train`` returns pure ``init(key)`` and
+``train_chunk(state) -> (state, metrics)`` (``lax.scan`` inside) that the driver vmaps over
+seeds and jits once; ``state.params`` are the actor's parameters, which the driver's greedy
+evaluation hands to ``policy()``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from rovernav.agents.common import replay
+from rovernav.agents.common.config import ConfigError
+from rovernav.envs.core import Box
+from rovernav.envs.wrappers import AutoReset, VmapEnv
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """DDPG hyperparameters; defaults are the authors' public script's (see module doc)."""
+
+    total_steps: int = 800_000
+    """Environment steps per seed, over all parallel envs (authors: 800,000)."""
+    num_envs: int = 16
+    """Parallel environment copies per seed."""
+    buffer_size: int = 800_000
+    """Replay capacity in transitions (authors: 800,000)."""
+    batch_size: int = 32
+    """Minibatch size (authors: keras-rl's default 32)."""
+    actor_lr: float = 5e-5
+    """Adam learning rate of the actor (authors: 5e-5)."""
+    critic_lr: float = 5e-5
+    """Adam learning rate of the critic (authors: 5e-5, the same optimiser for both)."""
+    gamma: float = 0.99
+    """Discount per 50 ms step (authors: 0.99)."""
+    tau: float = 1e-3
+    """Soft target-update rate per gradient step (authors: 0.001)."""
+    actor_hidden: tuple[int, ...] = (512, 512, 512)
+    """Hidden widths of the actor MLP (authors: 512, 512, 512)."""
+    critic_hidden: tuple[int, ...] = (512, 512, 512)
+    """Hidden widths of the critic MLP (authors: 512, 512, 512)."""
+    critic_action_layer: int = 1
+    """Index of the critic's hidden layer whose input gets the action concatenated: 0 joins
+    it to the observation at the input (Stable-Baselines3), 1 after the first layer
+    (Lillicrap et al. and the authors)."""
+    squash: tuple[str, ...] = ()
+    """Per action dimension 'sigmoid' or 'tanh'; empty: sigmoid where the action space's
+    lower bound is 0 (v in [0, v_max]), tanh elsewhere (w in [-w_max, w_max])."""
+    final_init: float = 3e-3
+    """Half-width of the uniform init of both final layers (Lillicrap et al.: 3e-3)."""
+    normalize_obs: bool = True
+    """Scale observations to [-1, 1] with the observation space's (finite) bounds."""
+    noise: Literal["ou", "gaussian"] = "ou"
+    """Exploration noise: Ornstein-Uhlenbeck (authors) or independent Gaussian."""
+    noise_sigma: float = 0.3
+    """Noise scale, as a fraction of each action half-range (authors: OU sigma 0.3)."""
+    ou_theta: float = 0.15
+    """OU mean-reversion rate (authors: 0.15)."""
+    ou_dt: float = 1e-2
+    """OU time step (authors: keras-rl's 0.01): per step the process moves by
+    ``theta (0 - x) dt + sigma sqrt(dt) N(0, 1)``, stationary std ``sigma / sqrt(2 theta)``."""
+    learning_starts: int = 10_000
+    """Environment steps collected before the first gradient step (authors: 10,000)."""
+    train_freq: int = 1
+    """Vector steps (each ``num_envs`` env steps) between blocks of gradient steps."""
+    gradient_steps: int = 16
+    """Gradient steps per block (16 with 16 envs: one per env step, as the authors)."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip of each network (authors: clipnorm 1)."""
+    chunk_steps: int = 20_000
+    """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
+    scene_bank: int = 0
+    """Pre-generated training scenes (0: none). The Khepera envs draw targets in ``reset``
+    and have no bank; the field is the driver's contract for envs that do."""
+
+    def validate(self) -> None:
+        positive = [
+            "total_steps",
+            "num_envs",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "chunk_steps",
+        ]
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.gradient_steps < 0 or self.learning_starts < 0 or self.scene_bank < 0:
+            raise ConfigError("gradient_steps, learning_starts and scene_bank must be >= 0")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ConfigError(f"tau must be in (0, 1], got {self.tau}")
+        for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be finite and > 0, got {value}")
+        for name in ("noise_sigma", "ou_theta", "final_init"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+        if self.noise not in ("ou", "gaussian"):
+            raise ConfigError(f"noise must be 'ou' or 'gaussian', got {self.noise!r}")
+        if any(s not in ("sigmoid", "tanh") for s in self.squash):
+            raise ConfigError(f"squash entries must be 'sigmoid' or 'tanh', got {self.squash}")
+        for name in ("actor_hidden", "critic_hidden"):
+            widths = getattr(self, name)
+            if not widths or any(h <= 0 for h in widths):
+                raise ConfigError(f"{name} needs one or more widths > 0, got {widths}")
+        if not 0 <= self.critic_action_layer <= len(self.critic_hidden):
+            raise ConfigError(
+                f"critic_action_layer must be in [0, {len(self.critic_hidden)}] "
+                f"(len(critic_hidden)), got {self.critic_action_layer}"
+            )
+        if self.buffer_size < self.num_envs:
+            raise ConfigError("buffer_size must be at least num_envs")
+
+    @property
+    def steps_per_block(self) -> int:
+        return self.num_envs * self.train_freq
+
+    @property
+    def blocks_per_chunk(self) -> int:
+        return max(1, math.ceil(self.chunk_steps / self.steps_per_block))
+
+    @property
+    def num_chunks(self) -> int:
+        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.steps_per_block)))
+
+
+#: The agent names the CLI knows and the config they start from.
+AGENTS = {"ddpg": DDPGConfig()}
+
+
+def _uniform(scale: float):
+    def init(key, shape, dtype=jnp.float32):
+        return jax.random.uniform(key, shape, dtype, -scale, scale)
+
+    return init
+
+
+class Actor(nn.Module):
+    """ReLU MLP to one unit per action dimension, squashed into ``[-1, 1]``."""
+
+    hidden: Sequence[int]
+    squash: Sequence[str]  # per output unit: "sigmoid" or "tanh"
+    final_init: float
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        x = x.astype(jnp.float32)
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        init = _uniform(self.final_init)
+        z = nn.Dense(len(self.squash), kernel_init=init, bias_init=init)(x)
+        # 2 sigmoid(z) - 1 maps to [-1, 1] like tanh; after the affine map to the box it is
+        # exactly v_max sigmoid(z) on [0, v_max].
+        sig = jnp.asarray([s == "sigmoid" for s in self.squash])
+        return jnp.where(sig, 2.0 * nn.sigmoid(z) - 1.0, jnp.tanh(z))
+
+
+class Critic(nn.Module):
+    """``Q(s, u)``: ReLU MLP, the action joined at hidden layer ``action_layer``."""
+
+    hidden: Sequence[int]
+    action_layer: int
+    final_init: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, u: jax.Array) -> jax.Array:
+        x = obs.astype(jnp.float32)
+        for i, h in enumerate(self.hidden):
+            if i == self.action_layer:
+                x = jnp.concatenate([x, u], axis=-1)
+            x = nn.relu(nn.Dense(h)(x))
+        if self.action_layer == len(self.hidden):
+            x = jnp.concatenate([x, u], axis=-1)
+        init = _uniform(self.final_init)
+        return nn.Dense(1, kernel_init=init, bias_init=init)(x)[..., 0]
+
+
+@struct.dataclass
+class DDPGState:
+    params: Any  # actor parameters (what the greedy evaluation acts with)
+    critic_params: Any  # critic parameters
+    target_params: Any  # target actor parameters
+    target_critic_params: Any  # target critic parameters
+    actor_opt: Any  # optax state of the actor
+    critic_opt: Any  # optax state of the critic
+    buffer: replay.ReplayState  # replay, (capacity_t, num_envs, ...) leaves
+    env_state: Any  # batched env state (num_envs,)
+    obs: jax.Array  # float32 (num_envs, obs_dim): current observations
+    noise: jax.Array  # float32 (num_envs, act_dim): OU state, normalised action units
+    ep_len: jax.Array  # int32 (num_envs,): steps in each running episode
+    key: jax.Array  # PRNG key
+    block: jax.Array  # int32 (): blocks done (block = train_freq vector steps)
+    updates: jax.Array  # int32 (): gradient steps done
+
+
+class DDPG:
+    """Built by ``make_train``; holds the pure functions of one configured run."""
+
+    def __init__(self, config: DDPGConfig, env, env_params):
+        config.validate()
+        self.cfg = config
+        self.env = env
+        self.env_params = env_params
+        space = env.action_space(env_params)
+        if not isinstance(space, Box):
+            raise ConfigError(
+                f"DDPG needs a continuous (Box) action space; {getattr(env, 'name', env)!r} has "
+                f"{type(space).__name__} (use a Continuous env id)"
+            )
+        low = np.broadcast_to(np.asarray(space.low, np.float64), space.shape).reshape(-1)
+        high = np.broadcast_to(np.asarray(space.high, np.float64), space.shape).reshape(-1)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+            raise ConfigError("DDPG needs finite action bounds with high > low")
+        self.act_shape = tuple(space.shape)
+        self.act_dim = int(low.size)
+        squash = config.squash or tuple("sigmoid" if lo == 0.0 else "tanh" for lo in low)
+        if len(squash) != self.act_dim:
+            raise ConfigError(
+                f"squash has {len(squash)} entries, the action space has {self.act_dim} dims"
+            )
+        self.squash = tuple(squash)
+        self.act_low = jnp.asarray(low, jnp.float32)
+        self.act_high = jnp.asarray(high, jnp.float32)
+
+        obs_space = env.observation_space(env_params)
+        olo = np.broadcast_to(np.asarray(obs_space.low, np.float64), obs_space.shape).reshape(-1)
+        ohi = np.broadcast_to(np.asarray(obs_space.high, np.float64), obs_space.shape).reshape(-1)
+        scale_ok = np.isfinite(olo) & np.isfinite(ohi) & (ohi > olo) & config.normalize_obs
+        # Unscaled dimensions pass through (centre 0, half-range 1).
+        self.obs_centre = jnp.asarray(np.where(scale_ok, (olo + ohi) / 2, 0.0), jnp.float32)
+        self.obs_half = jnp.asarray(np.where(scale_ok, (ohi - olo) / 2, 1.0), jnp.float32)
+
+        self.actor = Actor(tuple(config.actor_hidden), self.squash, config.final_init)
+        self.critic = Critic(
+            tuple(config.critic_hidden), config.critic_action_layer, config.final_init
+        )
+        clip = optax.clip_by_global_norm(config.max_grad_norm)
+        self.actor_tx = optax.chain(clip, optax.adam(config.actor_lr))
+        self.critic_tx = optax.chain(clip, optax.adam(config.critic_lr))
+        self.venv = VmapEnv(AutoReset(env), config.num_envs)
+        self.capacity_t = max(2, config.buffer_size // config.num_envs)
+        self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)
+
+    # -- inputs and actions -------------------------------------------------------
+    def net_input(self, obs: jax.Array) -> jax.Array:
+        x = jnp.asarray(obs, jnp.float32).reshape(*jnp.shape(obs)[:-1], -1)
+        return (x - self.obs_centre) / self.obs_half
+
+    def to_env(self, u: jax.Array) -> jax.Array:
+        """Normalised action ``u`` in [-1, 1] to the env's units (its action box)."""
+        a = self.act_low + (u + 1.0) * 0.5 * (self.act_high - self.act_low)
+        return a.reshape(*u.shape[:-1], *self.act_shape)
+
+    def actor_u(self, params, obs: jax.Array) -> jax.Array:
+        return self.actor.apply(params, self.net_input(obs))
+
+    def greedy_action(self, params, obs: jax.Array) -> jax.Array:
+        """The actor's action in env units, no noise."""
+        return self.to_env(self.actor_u(params, obs))
+
+    # -- init ---------------------------------------------------------------------
+    def init(self, key: jax.Array) -> DDPGState:
+        k_actor, k_critic, k_env, k_state = jax.random.split(key, 4)
+        n = self.cfg.num_envs
+        obs, env_state = self.venv.reset(k_env, self.env_params)
+        one = self.net_input(obs[0])
+        u0 = jnp.zeros(self.act_dim, jnp.float32)
+        actor = self.actor.init(k_actor, one)
+        critic = self.critic.init(k_critic, one, u0)
+        example = {
+            "obs": obs,
+            "u": jnp.zeros((n, self.act_dim), jnp.float32),
+            "reward": jnp.zeros(n, jnp.float32),
+            "terminated": jnp.zeros(n, bool),
+            "next_obs": obs,
+        }
+        return DDPGState(
+            params=actor,
+            critic_params=critic,
+            target_params=actor,
+            target_critic_params=critic,
+            actor_opt=self.actor_tx.init(actor),
+            critic_opt=self.critic_tx.init(critic),
+            buffer=replay.init(example, self.capacity_t),
+            env_state=env_state,
+            obs=obs,
+            noise=jnp.zeros((n, self.act_dim), jnp.float32),
+            ep_len=jnp.zeros(n, jnp.int32),
+            key=k_state,
+            block=jnp.int32(0),
+            updates=jnp.int32(0),
+        )
+
+    # -- acting -------------------------------------------------------------------
+    def _next_noise(self, noise: jax.Array, key: jax.Array) -> jax.Array:
+        cfg = self.cfg
+        eps = jax.random.normal(key, noise.shape)
+        if cfg.noise == "gaussian":
+            return cfg.noise_sigma * eps
+        drift = cfg.ou_theta * (0.0 - noise) * cfg.ou_dt
+        return noise + drift + cfg.noise_sigma * math.sqrt(cfg.ou_dt) * eps
+
+    def _env_step(self, ts: DDPGState):
+        key, k_noise, k_env = jax.random.split(ts.key, 3)
+        n = self.cfg.num_envs
+        noise = self._next_noise(ts.noise, k_noise)
+        u = jnp.clip(self.actor_u(ts.params, ts.obs) + noise, -1.0, 1.0)
+        obs, env_state, reward, term, trunc, info = self.venv.step(
+            k_env, ts.env_state, self.to_env(u), self.env_params
+        )
+        done = jnp.logical_or(term, trunc)
+        tr = {
+            "obs": ts.obs,
+            "u": u,
+            "reward": reward.astype(jnp.float32),
+            "terminated": term,
+            "next_obs": info["final_obs"],
+        }
+        collision = info.get("is_collision", jnp.zeros(n, bool))
+        ep_len = ts.ep_len + 1
+        stats = {
+            "episodes": done.sum(),
+            "successes": (info.get("is_success", jnp.zeros(n, bool)) & done).sum(),
+            "collisions": (collision & done).sum(),
+            "timeouts": trunc.sum(),
+            "episode_steps": jnp.where(done, ep_len, 0).sum(),
+        }
+        ts = ts.replace(
+            buffer=replay.add(ts.buffer, tr),
+            env_state=env_state,
+            obs=obs,
+            # A new episode starts its OU process from rest, as keras-rl does.
+            noise=jnp.where(done[:, None], 0.0, noise),
+            ep_len=jnp.where(done, 0, ep_len),
+            key=key,
+        )
+        return ts, stats
+
+    # -- learning -----------------------------------------------------------------
+    def critic_loss(self, critic, target_actor, target_critic, batch) -> jax.Array:
+        x, nx = self.net_input(batch["obs"]), self.net_input(batch["next_obs"])
+        nu = self.actor.apply(target_actor, nx)
+        q_next = self.critic.apply(target_critic, nx, nu)
+        live = 1.0 - batch["terminated"].astype(jnp.float32)
+        y = jax.lax.stop_gradient(batch["reward"] + self.cfg.gamma * live * q_next)
+        q = self.critic.apply(critic, x, batch["u"])
+        return jnp.mean((q - y) ** 2)
+
+    def actor_loss(self, actor, critic, batch) -> jax.Array:
+        x = self.net_input(batch["obs"])
+        return -jnp.mean(self.critic.apply(critic, x, self.actor.apply(actor, x)))
+
+    def _update(self, learner, buffer: replay.ReplayState, key: jax.Array):
+        """One gradient step of critic then actor, then the soft target updates."""
+        actor, critic, t_actor, t_critic, a_opt, c_opt, updates = learner
+        rows, cols = replay.sample_indices(buffer, key, self.cfg.batch_size)
+        batch = replay.gather(buffer, rows, cols)
+        c_loss, c_grads = jax.value_and_grad(self.critic_loss)(critic, t_actor, t_critic, batch)
+        c_upd, c_opt = self.critic_tx.update(c_grads, c_opt, critic)
+        critic = optax.apply_updates(critic, c_upd)
+        a_loss, a_grads = jax.value_and_grad(self.actor_loss)(actor, critic, batch)
+        a_upd, a_opt = self.actor_tx.update(a_grads, a_opt, actor)
+        actor = optax.apply_updates(actor, a_upd)
+        tau = self.cfg.tau
+        t_actor = optax.incremental_update(actor, t_actor, tau)
+        t_critic = optax.incremental_update(critic, t_critic, tau)
+        return (actor, critic, t_actor, t_critic, a_opt, c_opt, updates + 1), (c_loss, a_loss)
+
+    # -- one block / one chunk ----------------------------------------------------
+    def _block(self, ts: DDPGState, _):
+        cfg = self.cfg
+        if cfg.train_freq == 1:
+            ts, stats = self._env_step(ts)
+        else:
+            ts, stats = jax.lax.scan(lambda s, _: self._env_step(s), ts, None, cfg.train_freq)
+            stats = jax.tree.map(lambda x: x.sum(), stats)
+        learn = ts.block >= self.learn_after_blocks
+
+        # As in dqn.py: only the learner is carried through the gradient steps; the buffer
+        # is read-only there and stays out of the loop carry.
+        def grad_step(learner, k):
+            new, losses = self._update(learner, ts.buffer, k)
+            new = jax.tree.map(lambda a, b: jnp.where(learn, a, b), new, learner)
+            return new, losses
+
+        nan = jnp.float32(jnp.nan)
+        if cfg.gradient_steps > 0:
+            key, sub = jax.random.split(ts.key)
+            learner = (
+                ts.params,
+                ts.critic_params,
+                ts.target_params,
+                ts.target_critic_params,
+                ts.actor_opt,
+                ts.critic_opt,
+                ts.updates,
+            )
+            keys = jax.random.split(sub, cfg.gradient_steps)
+            if cfg.gradient_steps == 1:
+                learner, (c_loss, a_loss) = grad_step(learner, keys[0])
+            else:
+                learner, (c_loss, a_loss) = jax.lax.scan(grad_step, learner, keys)
+            actor, critic, t_actor, t_critic, a_opt, c_opt, updates = learner
+            ts = ts.replace(
+                key=key,
+                params=actor,
+                critic_params=critic,
+                target_params=t_actor,
+                target_critic_params=t_critic,
+                actor_opt=a_opt,
+                critic_opt=c_opt,
+                updates=updates,
+            )
+            stats["loss"] = jnp.where(learn, jnp.mean(c_loss), nan)
+            stats["actor_loss"] = jnp.where(learn, jnp.mean(a_loss), nan)
+        else:
+            stats["loss"] = nan
+            stats["actor_loss"] = nan
+        return ts.replace(block=ts.block + 1), stats
+
+    def train_chunk(self, ts: DDPGState):
+        """Run ``blocks_per_chunk`` blocks; counts summed, losses averaged.
+
+        ``loss`` is the critic's TD loss, ``actor_loss`` ``-Q(s, mu(s))``, and ``epsilon``
+        the exploration noise scale (the driver's column for the exploration level).
+        """
+        ts, stats = jax.lax.scan(self._block, ts, None, self.cfg.blocks_per_chunk)
+        out = {k: v.sum() for k, v in stats.items() if k not in ("loss", "actor_loss")}
+        out["loss"] = jnp.nanmean(stats["loss"])
+        out["actor_loss"] = jnp.nanmean(stats["actor_loss"])
+        out["epsilon"] = jnp.float32(self.cfg.noise_sigma)
+        out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
+        curve_keys = ("episodes", "successes", "collisions", "timeouts")
+        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
+        return ts, out
+
+    # -- the learned policy through the common contract ---------------------------
+    def policy(self):
+        """The deterministic actor (no noise) as a ``Policy``; its params are the actor's."""
+        from rovernav.evaluation.policy import Policy
+
+        def init(key, params):
+            return params
+
+        def act(carry, obs, env_state, key):
+            return self.greedy_action(carry, obs), carry
+
+        return Policy(name="ddpg", init=init, act=act)
+
+
+def make_train(config: DDPGConfig, env, env_params) -> DDPG:
+    """The configured learner; ``.init``/``.train_chunk`` are pure and vmappable."""
+    return DDPG(config, env, env_params)

@@ -1,0 +1,806 @@
+"""``rovernav reproduce position-control``: Quiroga et al. (Appl. Sci. 2022)'s eight tables.
+
+Khepera IV position control (REFERENCE.md section 3) with four methods per arena:
+
+* without obstacles: Villela, IPC, DQN, DDPG;
+* with obstacles (rovernav's ``DEFAULT_LAYOUT``; the paper's is not public):
+  Villela-Braitenberg, IPC-Braitenberg, DQN, DDPG.
+
+DQN ("dqn-khepera": 12-512-512-256-3, discrete env) and DDPG ("ddpg", continuous env) are
+trained per arena, ``seeds`` seeds each, through the resumable cell runner (``runner.py``);
+the classical controllers need no training and run once (they are deterministic). Every
+method then drives the test protocol of ``PositionEnv.test_params`` (start at the centre,
+heading 0, 2,000-step limit = 100 s), through the one rollout path
+(``evaluation.rollout.record_episode``):
+
+* **one target**: each of the eight test targets on the 0.95 m circle
+  (``TEST_BEARINGS_DEG``) as a separate run from the start;
+* **three targets**: TP1-TP3 (178, 135, 45 degrees on that circle) in sequence.
+
+For every run the time to reach the target and IAE, ISE, ITAE, ITSE of the distance error
+d(t) (``evaluation.indices``) are computed; the tables give the paper's figure beside ours
+(mean and 95 % bootstrap CI over seeds for the learned agents). A target counts as reached
+only without a collision; the indices of a run that did not reach its target are left out
+(its d(t) never closed), and the report lists every such run.
+
+Training budget. The paper's text gives none; its authors' public scripts train for
+800,000 steps with one gradient step per step, networks 512 units wide. On the 2-core
+reference machine one such update takes about 12 ms (DDPG, batch 32) and 4 ms (DQN), so
+that budget is some 2.7 h (DDPG) and 0.9 h (DQN) per seed and arena. The full study
+takes 200,000 steps per seed with a gradient step every 8 env steps (25,000 updates): for
+10 seeds about 2 to 2.5 hours in all on that machine, estimated from those rates (it has
+not been run to the end there). To make up part of the 32x fewer updates it raises the
+learning rates: DDPG to Lillicrap et al.'s 1e-4 (actor) and 1e-3 (critic) instead of
+5e-5, DQN to 5e-4 instead of 1.5e-4. Networks, discount, batch and noise stay the
+authors'; epsilon falls 1 -> 0.1 over the first 75 % of the (shorter) run as theirs did;
+the replay holds the whole run, as the authors' DDPG replay did (their DQN kept the last
+600,000 of 800,000). ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per 16 env steps):
+the same code path in a few minutes, far too short for the learned agents to learn; its
+learned rows say nothing about DQN or DDPG.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
+from rovernav.evaluation.policy import Policy
+from rovernav.evaluation.rollout import record_episode
+from rovernav.experiments import report
+from rovernav.experiments.runner import Cell, check_output, run_cells
+
+NAME = "position-control"
+ARENAS = ("free", "obstacles")
+TASKS = ("one-target", "three-targets")
+#: Table rows: the learned agents' labels and the registered agent each one trains.
+LEARNED = {"dqn": "dqn-khepera", "ddpg": "ddpg"}
+#: The classical controllers of each arena (the paper's pairing).
+CLASSICAL = {"free": ("villela", "ipc"), "obstacles": ("villela-braitenberg", "ipc-braitenberg")}
+METHODS = {arena: (*CLASSICAL[arena], *LEARNED) for arena in ARENAS}
+LABEL = {
+    "villela": "Villela",
+    "ipc": "IPC",
+    "villela-braitenberg": "Villela-Braitenberg",
+    "ipc-braitenberg": "IPC-Braitenberg",
+    "dqn": "DQN",
+    "ddpg": "DDPG",
+}
+#: Key of the test runs (the env and every policy here are deterministic; fixed anyway).
+TEST_KEY = 2022
+#: Index order of the paper's tables.
+PAPER_INDEX_ORDER = ("ise", "iae", "itse", "itae")
+
+#: Budget of the full study (see the module docstring), per learned agent.
+FULL: dict[str, dict[str, Any]] = {
+    "dqn": {
+        "total_steps": 200_000,
+        "chunk_steps": 20_000,
+        "gradient_steps": 2,
+        "buffer_size": 200_000,
+        "lr": 5e-4,
+    },
+    "ddpg": {
+        "total_steps": 200_000,
+        "chunk_steps": 20_000,
+        "gradient_steps": 2,
+        "buffer_size": 200_000,
+        "actor_lr": 1e-4,
+        "critic_lr": 1e-3,
+    },
+}
+QUICK_COMMON = {
+    "total_steps": 16_000,
+    "chunk_steps": 8_000,
+    "gradient_steps": 1,
+    "buffer_size": 16_000,
+    "learning_starts": 2_000,
+}
+QUICK = {
+    "dqn": {**QUICK_COMMON, "lr": 5e-4},
+    "ddpg": {**QUICK_COMMON, "actor_lr": 1e-4, "critic_lr": 1e-3},
+}
+#: Greedy episodes on the training distribution that the driver reports per seed.
+TRAIN_EVAL = {False: 100, True: 8}
+#: Training episodes per point of the training-success curve (episodes last up to 40 s).
+CURVE_WINDOW = 50
+
+# -- the paper's figures (seeds/002), keyed (task, arena, method) -> metric -> value -------
+PAPER: dict[tuple[str, str, str], dict[str, float]] = {}
+
+
+def _paper_rows(task: str, arena: str, methods: tuple[str, ...], rows: dict[str, tuple]):
+    for metric, values in rows.items():
+        for m, v in zip(methods, values, strict=True):
+            PAPER.setdefault((task, arena, m), {})[metric] = v
+
+
+_paper_rows(
+    "one-target",
+    "free",
+    METHODS["free"],
+    {
+        "time": (33.95, 30.40, 28.75, 27.40),
+        "ise": (30.94, 22.62, 19.53, 18.04),
+        "iae": (28.92, 23.42, 21.08, 19.66),
+        "itse": (301.92, 195.92, 158.02, 131.99),
+        "itae": (351.39, 254.32, 213.51, 187.5),
+    },
+)
+_paper_rows(
+    "one-target",
+    "obstacles",
+    METHODS["obstacles"],
+    {
+        "time": (41.50, 47.55, 36.45, 30.20),
+        "ise": (33.64, 27.96, 22.79, 19.07),
+        "iae": (33.45, 32.20, 26.05, 21.32),
+        "itse": (386.75, 343.27, 233.22, 154.48),
+        "itae": (498.41, 533.28, 346.31, 226.06),
+    },
+)
+_paper_rows(
+    "three-targets",
+    "free",
+    METHODS["free"],
+    {
+        "time_tp1": (30.45, 25.85, 22.50, 22.60),
+        "time_tp2": (20.80, 20.70, 20.65, 20.55),
+        "time_tp3": (18.25, 18.25, 18.35, 18.30),
+        "time": (23.17, 21.60, 20.50, 20.48),
+        "ise": (14.52, 14.44, 11.43, 11.30),
+        # IPC's 90.5 as printed; beside its ISE 14.44 and the others' 8-12 it reads like
+        # 9.05 with a slipped decimal point.
+        "iae": (11.68, 90.5, 8.08, 7.95),
+        "itse": (132.47, 99.72, 83.67, 82.27),
+        "itae": (89.16, 58.29, 45.86, 44.61),
+    },
+)
+_paper_rows(
+    "three-targets",
+    "obstacles",
+    METHODS["obstacles"],
+    {
+        "time_tp1": (36.45, 27.90, 23.00, 22.50),
+        "time_tp2": (28.85, 50.65, 25.65, 23.40),
+        "time_tp3": (27.95, 50.05, 24.75, 22.15),
+        "time": (31.08, 42.87, 24.47, 22.68),
+        "ise": (20.72, 19.82, 13.82, 12.60),
+        "iae": (17.42, 13.01, 9.61, 8.77),
+        "itse": (251.91, 276.84, 123.23, 102.00),
+        "itae": (182.20, 131.94, 67.21, 54.95),
+    },
+)
+
+
+# -- cells --------------------------------------------------------------------------------
+def env_id(method: str, arena: str) -> str:
+    """The registered id a learned method trains on (DQN discrete, DDPG continuous)."""
+    kind = "" if method == "dqn" else "Continuous"
+    suffix = "-Obstacles" if arena == "obstacles" else ""
+    return f"rovernav/KheperaPosition{kind}{suffix}-v0"
+
+
+def cells(seeds: int, quick: bool) -> list[Cell]:
+    """One training cell per learned method and arena."""
+    budget = QUICK if quick else FULL
+    return [
+        Cell(
+            table=arena,
+            env_id=env_id(method, arena),
+            agent=agent,
+            seeds=seeds,
+            agent_config=dict(budget[method]),
+            eval_episodes=TRAIN_EVAL[quick],
+        )
+        for method, agent in LEARNED.items()
+        for arena in ARENAS
+    ]
+
+
+def cell_of(cell_list: list[Cell], method: str, arena: str) -> Cell:
+    return next(c for c in cell_list if c.agent == LEARNED[method] and c.table == arena)
+
+
+# -- test runs ----------------------------------------------------------------------------
+def eval_env(continuous: bool, n_targets: int):
+    """The obstacle env of the test protocol; the free arena is its scene with every
+    obstacle masked out (same padded shape, so one compiled run covers both arenas)."""
+    from rovernav.envs.position import PositionEnv
+
+    env = PositionEnv(continuous=continuous, obstacles=True, n_targets=n_targets)
+    params = env.test_params()
+    s = params.scene
+    free = s.replace(circle_mask=s.circle_mask & False, box_mask=s.box_mask & False)
+    scenes = jax.tree.map(lambda a, b: jnp.stack([a, b]), free, s)  # (arena,) = ARENAS
+    return env, params, scenes
+
+
+def switch_policy(policies: list[Policy]) -> Policy:
+    """Several policies as one, picked by its params (an int index): they all act every
+    step and the picked one's action is applied, so one compiled run serves them all."""
+
+    def init(key, which):
+        return which, tuple(p.init(key, None) for p in policies)
+
+    def act(carry, obs, env_state, key):
+        which, carries = carry
+        outs = [p.act(c, obs, env_state, key) for p, c in zip(policies, carries, strict=True)]
+        action = jnp.stack([a for a, _ in outs])[which]
+        return action, (which, tuple(c for _, c in outs))
+
+    return Policy(name="switch", init=init, act=act)
+
+
+def trace(env, params, policy: Policy, policy_params) -> dict[str, jax.Array]:
+    """One test run, recorded by ``record_episode``, as the pieces the indices need.
+
+    Per step k: ``distance`` (to the target pursued in step k, after the move, m),
+    ``target_index`` (that target), ``next_distance`` (the observation's d after the step),
+    ``alive`` and ``xy`` (m); and ``start_distance``, ``start_xy``, ``success``,
+    ``collision``, ``timeout``, ``steps``.
+    """
+    rec = record_episode(env, params, policy, policy_params, jax.random.PRNGKey(TEST_KEY))
+    first, st = rec["first_state"], rec["states"]
+    targets = first.targets  # (n_targets, 2), fixed through the episode
+    pursued = jnp.concatenate([first.target_index[None], st.target_index[:-1]])
+    xy = st.pose[:, :2]
+    steps = jnp.arange(xy.shape[0])
+    return {
+        "distance": jnp.linalg.norm(targets[pursued] - xy, axis=-1),
+        "target_index": pursued,
+        "next_distance": jnp.linalg.norm(targets[st.target_index] - xy, axis=-1),
+        "alive": steps < rec["steps"],
+        "xy": xy,
+        "start_xy": first.pose[:2],
+        "start_distance": jnp.linalg.norm(targets[0] - first.pose[:2]),
+        "success": rec["success"],
+        "collision": rec["collision"],
+        "timeout": rec["timeout"],
+        "steps": rec["steps"],
+    }
+
+
+def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
+    """Every (arena, policy params, run) test run in one compiled program.
+
+    ``policy_params``: leaves with leading axes (arena, P) (seeds, or controller indices).
+    Run j of the one-target task drives to test target j; the three-target task has one
+    run. Returns host arrays with leading axes (arena, P, run).
+    """
+
+    def one(scene, pp, j):
+        p = params.replace(scene=scene, test_target=j)
+        return trace(env, p, policy, pp)
+
+    f = jax.vmap(one, in_axes=(None, None, 0))  # runs
+    f = jax.vmap(f, in_axes=(None, 0, None))  # seeds / controllers
+    f = jax.jit(jax.vmap(f, in_axes=(0, 0, None)))  # arenas
+    return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
+
+
+def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]] | None:
+    """Per-target indices of one recorded run (``trace`` output of one run), or None when
+    it collided; targets it did not reach are absent from the list."""
+    if bool(tr["collision"]):
+        return None
+    ind = episode_indices(
+        float(tr["start_distance"]),
+        tr["distance"],
+        tr["target_index"],
+        tr["next_distance"],
+        tr["alive"],
+        dt,
+    )
+    per = ind["per_target"]
+    # The last segment is a reached target only if the whole task succeeded.
+    return per if bool(tr["success"]) else per[:-1]
+
+
+def _nanmean(values: list[float]) -> float:
+    v = np.asarray(values, np.float64)
+    return float(v.mean()) if v.size else float("nan")
+
+
+def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, list]:
+    """Rows of one seed's eight single-target runs and the runs that missed."""
+    base = {"table": "one-target", "env": arena, "agent": method, "seed": seed}
+    rows, misses, reached = [], [], []
+    for j, b in enumerate(bearings):
+        tr = {k: v[j] for k, v in traces.items()}
+        per = run_indices(tr, dt)
+        ok = per is not None and len(per) == 1
+        for k in INDEX_KEYS:
+            value = per[0][k] if ok else float("nan")
+            rows.append({**base, "metric": f"{k}@{b:g}", "value": value})
+        rows.append({**base, "metric": f"collision@{b:g}", "value": float(tr["collision"])})
+        if ok:
+            reached.append(per[0])
+        else:
+            misses.append(_miss(arena, method, seed, "one-target", f"target at {b:g} deg", tr))
+    for k in INDEX_KEYS:
+        rows.append({**base, "metric": k, "value": _nanmean([r[k] for r in reached])})
+    rows.append({**base, "metric": "reached", "value": len(reached) / len(bearings)})
+    return rows, misses
+
+
+def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
+    """Rows of one seed's TP1-TP3 tour and whether it missed."""
+    base = {"table": "three-targets", "env": arena, "agent": method, "seed": seed}
+    per = run_indices(tr, dt) or []
+    rows = []
+    for i in range(3):
+        value = per[i]["time"] if i < len(per) else float("nan")
+        rows.append({**base, "metric": f"time_tp{i + 1}", "value": value})
+    for k in INDEX_KEYS:
+        rows.append({**base, "metric": k, "value": _nanmean([r[k] for r in per])})
+    success = bool(tr["success"]) and not bool(tr["collision"])
+    total = dict.fromkeys(INDEX_KEYS, float("nan"))
+    if success:
+        args = (tr["distance"], tr["target_index"], tr["next_distance"], tr["alive"], dt)
+        total = episode_indices(float(tr["start_distance"]), *args)["total"]
+    for k in INDEX_KEYS:
+        rows.append({**base, "metric": f"total_{k}", "value": total[k]})
+    rows.append({**base, "metric": "reached", "value": len(per) / 3})
+    rows.append({**base, "metric": "success", "value": float(success)})
+    rows.append({**base, "metric": "collision", "value": float(tr["collision"])})
+    misses = [] if success else [_miss(arena, method, seed, "three-targets", "TP1-TP3", tr)]
+    return rows, misses
+
+
+def _miss(arena, method, seed, task, what, tr) -> dict[str, Any]:
+    outcome = "collision" if bool(tr["collision"]) else "time limit"
+    reached = int(np.asarray(tr["target_index"])[np.asarray(tr["alive"])].max(initial=0))
+    if task == "three-targets" and not bool(tr["success"]):
+        what = f"TP1-TP3 (stopped on the way to TP{reached + 1})"
+    return {
+        "arena": arena,
+        "method": method,
+        "seed": seed,
+        "task": task,
+        "what": what,
+        "outcome": f"{outcome} after {int(tr['steps']) * 0.05:.1f} s",
+    }
+
+
+def load_policy(cell_dir: Path):
+    """The trained agent of a finished cell and its seeds' actor / Q-network params.
+
+    As ``driver.load_run``, but the checkpoint's template comes from ``jax.eval_shape``
+    of the agent's ``init`` (traced, never compiled: a few seconds less per cell).
+    """
+    from rovernav.agents.common import checkpoint
+    from rovernav.agents.common.driver import Run, RunConfig, UserError
+
+    rc = RunConfig(**json.loads((cell_dir / "config.json").read_text()))
+    run = Run(rc).prepare(bank_size=1)
+    template = jax.eval_shape(run.init, run.seed_keys())
+    try:
+        state, _ = checkpoint.load(cell_dir / "checkpoint.npz", template)
+    except checkpoint.CheckpointError as e:
+        raise UserError(str(e)) from None
+    return run.agent, state.params
+
+
+def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, Any]:
+    """Test runs of every method in both arenas: rows, misses, paths, d(t), wall-clock."""
+    from rovernav.controllers import make_controller
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    rows: list[dict[str, Any]] = []
+    misses: list[dict[str, Any]] = []
+    tours: dict[str, dict[str, dict[str, np.ndarray]]] = {a: {} for a in ARENAS}
+    walls: dict[str, float] = {}
+
+    for source in ("classical", *LEARNED):
+        t0 = time.perf_counter()
+        if source == "classical":
+            names = [n for a in ARENAS for n in CLASSICAL[a]]
+            env1, _, _ = eval_env(True, 1)
+            policy = switch_policy([make_controller(n, env1, env1.default_params) for n in names])
+            which = jnp.asarray([[0, 1], [2, 3]], jnp.int32)  # (arena, controller)
+            labels = {a: list(CLASSICAL[a]) for a in ARENAS}
+            pparams, continuous = which, True
+        else:
+            runs = [load_policy(out / "cells" / cell_of(cell_list, source, a).name) for a in ARENAS]
+            policy = runs[0][0].policy()
+            pparams = jax.tree.map(lambda a, b: jnp.stack([a, b]), *(p for _, p in runs))
+            n_seeds = jax.tree.leaves(pparams)[0].shape[1]
+            labels = {a: [source] * n_seeds for a in ARENAS}
+            continuous = source == "ddpg"
+        for task in TASKS:
+            n_targets = 1 if task == "one-target" else 3
+            env, params, scenes = eval_env(continuous, n_targets)
+            dt = float(params.dt)
+            n_runs = len(TEST_BEARINGS_DEG) if task == "one-target" else 1
+            res = run_tests(env, params, scenes, policy, pparams, n_runs)
+            for ai, arena in enumerate(ARENAS):
+                for pi, method in enumerate(labels[arena]):
+                    seed = pi if source != "classical" else 0
+                    tr = {k: v[ai, pi] for k, v in res.items()}
+                    if task == "one-target":
+                        r, m = one_target_rows(arena, method, seed, tr, TEST_BEARINGS_DEG, dt)
+                    else:
+                        one = {k: v[0] for k, v in tr.items()}
+                        r, m = three_target_rows(arena, method, seed, one, dt)
+                        if seed == 0:
+                            n = int(one["steps"])
+                            path = np.concatenate([one["start_xy"][None], one["xy"][:n]])
+                            d0 = one["start_distance"][None]
+                            dist = np.concatenate([d0, one["next_distance"][:n]])
+                            tours[arena][method] = {"path": path, "d": dist}
+                    rows += r
+                    misses += m
+        walls[f"test runs: {source}"] = time.perf_counter() - t0
+        log(f"  tested  {source} ({walls[f'test runs: {source}']:.0f} s)")
+    return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
+
+
+# -- training rows, tables, figures, report ---------------------------------------------------
+def cell_walls(out: Path, new: dict[str, float]) -> dict[str, float]:
+    """Whole-cell wall-clock (training, compilation, the driver's evaluation) of every
+    cell run so far, kept in ``cell_walls.json`` across resumed invocations."""
+    path = out / "cell_walls.json"
+    walls = json.loads(path.read_text()) if path.exists() else {}
+    walls.update(new)
+    path.write_text(json.dumps(walls, indent=1) + "\n")
+    return walls
+
+
+def training_rows(out: Path, cell_list: list[Cell], measured: dict[str, float]):
+    """Greedy success on the training distribution, wall-clock and training curves.
+
+    ``measured``: whole-cell wall-clock by cell name; a cell missing there (say, trained
+    by an older version) reports its summary's training time.
+    """
+    from rovernav.evaluation.curves import episode_outcomes, success_curve
+
+    rows, walls = [], {}
+    panels: dict[str, dict[str, list[np.ndarray]]] = {a: {} for a in ARENAS}
+    for method in LEARNED:
+        for arena in ARENAS:
+            c = cell_of(cell_list, method, arena)
+            d = out / "cells" / c.name
+            summary = json.loads((d / "summary.json").read_text())
+            base = {"table": "training", "env": arena, "agent": method}
+            for s, per in enumerate(summary["per_seed"]):
+                for k in ("success_rate", "collision_rate", "timeout_rate", "mean_steps"):
+                    v = per.get(k)
+                    value = float("nan") if v is None else float(v)
+                    rows.append({**base, "metric": f"greedy_{k}", "seed": s, "value": value})
+            wall = float(measured.get(c.name, summary["wall_clock_s"]))
+            rows.append({**base, "metric": "wall_clock_s", "seed": "all", "value": wall})
+            walls[c.name] = wall
+            with np.load(d / "curve.npz", allow_pickle=False) as z:
+                counts = {k: z[k] for k in z.files}
+            keys = ("episodes", "successes", "collisions", "timeouts")
+            panels[arena][LABEL[method]] = [
+                success_curve(episode_outcomes(*(counts[k][s] for k in keys)), CURVE_WINDOW)
+                for s in range(c.seeds)
+            ]
+    return rows, walls, panels
+
+
+def _fmt(values: list[float] | None, method: str, digits: int = 2) -> str:
+    if not values:
+        return "-"
+    if method in LEARNED:
+        return report.fmt_cell(values, 1.0, digits)
+    v = values[0]
+    return f"{v:.{digits}f}" if np.isfinite(v) else "n/a"
+
+
+def _with_paper(ours: str, paper: float | None) -> str:
+    return ours if paper is None else f"{ours} ({paper:g})"
+
+
+def build_tables(rows: list[dict[str, Any]]) -> dict[str, tuple[list[str], list[list[str]]]]:
+    """The paper's eight tables (ours (paper)), plus TP1-TP3 as separate runs."""
+    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG
+
+    g = report.group(rows)
+    tables: dict[str, tuple[list[str], list[list[str]]]] = {}
+    for arena in ARENAS:
+        where = "without obstacles" if arena == "free" else "with obstacles"
+        methods = METHODS[arena]
+        # One target: time to reach.
+        header = ["method", "time to target (s) (paper)", "test targets reached"]
+        body = []
+        for m in methods:
+            paper = PAPER[("one-target", arena, m)].get("time")
+            body.append(
+                [
+                    LABEL[m],
+                    _with_paper(_fmt(g.get(("one-target", arena, m, "time")), m), paper),
+                    _fmt([100 * v for v in g.get(("one-target", arena, m, "reached"), [])], m, 0)
+                    + " %",
+                ]
+            )
+        tables[f"One target, {where}: time to reach the target"] = (header, body)
+        # One target: indices.
+        header = ["index"] + [LABEL[m] for m in methods]
+        body = []
+        for k in PAPER_INDEX_ORDER:
+            row = [k.upper()]
+            for m in methods:
+                paper = PAPER[("one-target", arena, m)].get(k)
+                row.append(_with_paper(_fmt(g.get(("one-target", arena, m, k)), m), paper))
+            body.append(row)
+        tables[f"One target, {where}: performance indices"] = (header, body)
+        # Three targets: times per TP.
+        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)", "mean (s)", "tour done"]
+        body = []
+        for m in methods:
+            paper = PAPER[("three-targets", arena, m)]
+            row = [LABEL[m]]
+            for k in ("time_tp1", "time_tp2", "time_tp3", "time"):
+                row.append(_with_paper(_fmt(g.get(("three-targets", arena, m, k)), m), paper[k]))
+            succ = g.get(("three-targets", arena, m, "success"), [])
+            row.append(f"{int(sum(succ))}/{len(succ)}")
+            body.append(row)
+        tables[f"Three targets in sequence, {where}: time per target"] = (header, body)
+        # Three targets: indices.
+        header = ["index"] + [LABEL[m] for m in methods]
+        body = []
+        for k in PAPER_INDEX_ORDER:
+            row = [k.upper()]
+            for m in methods:
+                paper = PAPER[("three-targets", arena, m)].get(k)
+                row.append(_with_paper(_fmt(g.get(("three-targets", arena, m, k)), m), paper))
+            body.append(row)
+        tables[f"Three targets in sequence, {where}: performance indices"] = (header, body)
+        # Supplementary: TP1-TP3 each as a separate run from the start.
+        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)"]
+        body = []
+        for m in methods:
+            paper = PAPER[("three-targets", arena, m)]
+            row = [LABEL[m]]
+            for i, b in enumerate(SEQUENCE_BEARINGS_DEG):
+                ours = _fmt(g.get(("one-target", arena, m, f"time@{b:g}")), m)
+                row.append(_with_paper(ours, paper[f"time_tp{i + 1}"]))
+            body.append(row)
+        tables[f"TP1-TP3 as separate runs from the start, {where}"] = (header, body)
+    return tables
+
+
+def reach_lines(rows: list[dict[str, Any]], misses: list[dict[str, Any]]) -> list[str]:
+    """Whether each method reached every test target without collision, and which not."""
+    g = report.group(rows)
+    lines = []
+    for arena in ARENAS:
+        for m in METHODS[arena]:
+            one = g.get(("one-target", arena, m, "reached"), [])
+            three = g.get(("three-targets", arena, m, "success"), [])
+            every = bool(one) and all(v == 1.0 for v in one) and all(v == 1.0 for v in three)
+            seeds = f" ({len(one)} seed{'s' if len(one) != 1 else ''})" if m in LEARNED else ""
+            missed = sum(1 for x in misses if x["arena"] == arena and x["method"] == m)
+            verdict = "yes" if every else f"no, {missed} runs missed"
+            lines.append(f"- {LABEL[m]}, {arena}{seeds}: {verdict}")
+    return lines
+
+
+def miss_table(misses: list[dict[str, Any]], limit: int = 40) -> tuple[list[str], list[list[str]]]:
+    header = ["arena", "method", "seed", "task", "run", "outcome"]
+    body = [
+        [x["arena"], LABEL[x["method"]], str(x["seed"]), x["task"], x["what"], x["outcome"]]
+        for x in misses[:limit]
+    ]
+    if len(misses) > limit:
+        more = f"{len(misses) - limit} more (results.csv: reached, collision@ rows)"
+        body.append(["...", more, "", "", "", ""])
+    return header, body
+
+
+def plot_tours(path: Path, tours: dict[str, dict[str, dict[str, np.ndarray]]]) -> Path:
+    """Every method's TP1-TP3 path on one arena per panel (``viewer.plot_paths``), side by
+    side in one PNG."""
+    from rovernav.envs.position.viewer import plot_paths, write_png
+
+    images = []
+    for arena in ARENAS:
+        env, params, scenes = eval_env(True, 3)
+        p = params.replace(scene=jax.tree.map(lambda x, i=ARENAS.index(arena): x[i], scenes))
+        _, state = env.reset(jax.random.PRNGKey(0), p)
+        methods = [m for m in METHODS[arena] if m in tours[arena]]
+        images.append(
+            plot_paths(
+                env,
+                p,
+                [tours[arena][m]["path"] for m in methods],
+                [LABEL[m] + (" (seed 0)" if m in LEARNED else "") for m in methods],
+                targets=np.asarray(state.targets),
+                title=f"TP1-TP3 from the centre, heading 0: {arena}",
+                size=560,
+            )
+        )
+    return write_png(np.concatenate(images, axis=1), path)
+
+
+def plot_distance(path: Path, tours: dict[str, dict[str, dict[str, np.ndarray]]], dt: float):
+    """d(t) of every method's TP1-TP3 tour, one panel per arena."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 3.8))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(ARENAS), sharey=True)
+    for ax, arena in zip(axes, ARENAS, strict=True):
+        for m in METHODS[arena]:
+            if m not in tours[arena]:
+                continue
+            d = tours[arena][m]["d"]
+            label = LABEL[m] + (" (seed 0)" if m in LEARNED else "")
+            ax.plot(np.arange(d.size) * dt, d, label=label)
+        ax.set_title(f"distance to the current target, {arena}")
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("d(t) (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+DEFINITIONS = """\
+Definitions (REFERENCE.md section 3; evaluation/indices.py). Every test run starts at the
+centre of the arena, heading 0, and may take up to 100 s (2,000 steps of 50 ms). The error
+is the distance d(t) (m) from the robot's centre to its current target, sampled every 50 ms;
+a target is reached when d < 0.05 m without a collision. Time = seconds from the start (or
+from reaching the previous target) to reaching it. IAE = int |d| dt (m s), ISE = int d^2 dt
+(m^2 s), ITAE = int t |d| dt (m s^2), ITSE = int t d^2 dt (m^2 s^2), trapezoid rule, t
+restarting at 0 for each target.
+
+*One target*: each of the eight test targets on the 0.95 m circle (bearings 178, 135, 45, 0,
+90, 225, 270, 315 degrees) is a separate run; time and indices are the mean over the
+targets a method reached (unreached ones are listed below, not averaged). *Three targets*:
+TP1, TP2, TP3 (178, 135, 45 degrees) in sequence in one run; TP1-TP3 times are the legs,
+mean = their mean, indices = the mean over the legs reached, each on its own clock
+(results.csv also has ``total_*``: the whole tour on one clock). Learned agents: the
+greedy policy of every seed, mean and 95 % bootstrap CI over seeds (rliable); classical
+controllers are deterministic and run once; a seed that reached none of a cell's targets
+is left out of that cell's mean (the "reached" and "tour done" columns count it). The
+paper's figure is in parentheses.
+
+Reading the comparison. The paper does not give its single test target. Its own numbers
+place it about 1.37 m from the start: a straight run at 0.05 m/s has time = d0 / v,
+IAE = d0^2 / (2 v) and ISE = d0^3 / (3 v), and DDPG's 27.40 s, 19.66 m s and 18.04 m^2 s
+give d0 = 1.37, 1.40 and 1.39 m. Ours are 0.95 m away, so expect our single-target times
+about 0.7x, IAE about 0.5x and ISE about 0.33x the paper's. The paper's three-target times
+match separate runs from the start to TP1, TP2 and TP3 better than the legs of one tour
+(see the supplementary tables and envs/position/env.py); IPC's three-target IAE of 90.5 is
+as printed (probably 9.05). rovernav's obstacle layout is its own (the paper's is not
+public), so times with obstacles compare only loosely.
+"""
+
+
+def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str:
+    tables = build_tables(rows)
+    parts = [
+        f"# rovernav reproduce {NAME}",
+        "",
+        "Quiroga et al., Position Control of a Mobile Robot through Deep Reinforcement "
+        "Learning, Appl. Sci. 2022, 12(14):7194.",
+        "",
+        f"Settings: {json.dumps(settings)}",
+        "",
+        f"Machine: {report.machine_line()}",
+        "",
+        f"Wall-clock: {sum(walls.values()):.0f} s over the cells and test runs "
+        f"(this invocation: {total_wall:.0f} s).",
+        "",
+    ]
+    if settings.get("quick"):
+        steps = QUICK["ddpg"]["total_steps"]
+        parts += [
+            f"**Quick run**: the learned agents trained for {steps:,} steps, far too few to "
+            "learn; their rows exercise the pipeline and say nothing about DQN or DDPG.",
+            "",
+        ]
+    for title, (header, body) in tables.items():
+        parts += [f"## {title}", "", report.markdown_table(header, body), ""]
+    parts += ["## Every test target reached without collision?", ""]
+    parts += reach_lines(rows, misses) + [""]
+    if misses:
+        parts += ["Runs that missed:", "", report.markdown_table(*miss_table(misses)), ""]
+    g = report.group(rows)
+
+    def pct(arena, m, metric):
+        return _fmt([100 * v for v in g.get(("training", arena, m, metric), [])], m, 1)
+
+    body = [
+        [LABEL[m], a, pct(a, m, "greedy_success_rate"), pct(a, m, "greedy_collision_rate")]
+        for m in LEARNED
+        for a in ARENAS
+    ]
+    parts += [
+        "## Learned agents on the training distribution",
+        "",
+        "Greedy policy from the centre, random heading, random target on the 0.8 m circle, "
+        "800-step limit (the training task), mean [95 % CI] over seeds.",
+        "",
+        report.markdown_table(["method", "arena", "success %", "collision %"], body),
+        "",
+    ]
+    parts += ["## Figures", ""]
+    parts += [f"![{name}]({file})" for name, file in figures.items()] + [""]
+    parts += [
+        "## Wall-clock per cell",
+        "",
+        report.markdown_table(["cell", "seconds"], [[k, f"{v:.0f}"] for k, v in walls.items()]),
+        "",
+        "## Definitions",
+        "",
+        DEFINITIONS,
+    ]
+    text = "\n".join(parts)
+    (out / "report.md").write_text(text)
+    return text
+
+
+def print_tables(rows, misses) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    for title, (header, body) in build_tables(rows).items():
+        t = Table(title=f"{title}: ours (paper)")
+        for h in header:
+            t.add_column(h)
+        for row in body:
+            t.add_row(*row)
+        console.print(t)
+    console.print("Every test target reached without collision?")
+    for line in reach_lines(rows, misses):
+        console.print(line)
+
+
+def reproduce(
+    out: Path,
+    seeds: int | None,
+    quick: bool,
+    ray_address: str | None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train (or reuse) every learned cell, run every method's test runs, write
+    ``results.csv``, ``report.md`` and the figures into ``out``."""
+    from rovernav.agents.common.driver import UserError
+
+    n = seeds if seeds is not None else (2 if quick else 10)
+    if n < 1:
+        raise UserError(f"--seeds must be >= 1, got {n}")
+    settings = {"study": NAME, "quick": quick, "seeds": n}
+    check_output(out, settings)
+    cell_list = cells(n, quick)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "study.json").write_text(json.dumps(settings) + "\n")
+    t0 = time.perf_counter()
+    measured = cell_walls(out, run_cells(cell_list, out, ray_address, progress=progress))
+    test = evaluate_methods(out, cell_list)
+    train_rows, train_walls, panels = training_rows(out, cell_list, measured)
+    rows = test["rows"] + train_rows
+    report.write_results_csv(out / "results.csv", rows)
+    figures = {
+        "TP1-TP3 paths": plot_tours(out / "trajectories.png", test["tours"]).name,
+        "d(t) on TP1-TP3": plot_distance(out / "distance.png", test["tours"], 0.05).name,
+    }
+    if any(len(c) for agents in panels.values() for cs in agents.values() for c in cs):
+        # A run shorter than CURVE_WINDOW episodes (--quick) has no curve to draw.
+        figures["training success"] = report.plot_curves(
+            out / "curves.png",
+            panels,
+            f"{NAME}: training success (mean, 95 % CI)",
+            ylabel=f"success rate (last {CURVE_WINDOW} episodes)",
+            window=CURVE_WINDOW,
+        ).name
+    walls = {**train_walls, **test["walls"]}
+    total = time.perf_counter() - t0
+    write_report(out, settings, rows, test["misses"], walls, total, figures)
+    print_tables(rows, test["misses"])
+    print(f"wrote {out / 'results.csv'}, {out / 'report.md'} and the figures ({total:.0f} s)")
+    return {"rows": rows, "misses": test["misses"], "walls": walls, "wall_clock_s": total}

@@ -1,0 +1,198 @@
+"""DDPG: the actor's action mapping, soft targets, config checks, learning, exact resume."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rovernav.agents import AGENTS
+from rovernav.agents.common import replay
+from rovernav.agents.common.config import ConfigError, config_from_dict
+from rovernav.agents.common.driver import RunConfig, json_safe, load_run, train
+from rovernav.agents.ddpg import DDPGConfig, make_train
+from rovernav.controllers import random_policy
+from rovernav.envs.position import PositionEnv
+from rovernav.evaluation.rollout import rollout, summarize
+
+ENV = PositionEnv(continuous=True)
+TINY = dict(
+    total_steps=64,
+    chunk_steps=32,
+    num_envs=4,
+    actor_hidden=(8,),
+    critic_hidden=(8,),
+    learning_starts=8,
+    buffer_size=64,
+    batch_size=8,
+    gradient_steps=2,
+)
+
+
+def test_actor_outputs_sigmoid_v_and_tanh_w_in_the_action_box():
+    p = ENV.default_params
+    agent = make_train(DDPGConfig(**TINY), ENV, p)
+    assert agent.squash == ("sigmoid", "tanh")  # read off the box [0, v_max] x [-w_max, w_max]
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    obs = jax.random.uniform(jax.random.PRNGKey(1), (256, 12), minval=-5.0, maxval=5.0)
+    a = np.asarray(agent.greedy_action(ts.params, obs))
+    assert a.shape == (256, 2)
+    assert np.all(a[:, 0] >= 0.0) and np.all(a[:, 0] <= p.v_max)
+    assert np.all(np.abs(a[:, 1]) <= p.w_max + 1e-7)
+    # Exactly v = v_max sigmoid(z0), w = w_max tanh(z1) of the final layer's output z.
+    pre = dict(ts.params["params"])
+    last = sorted(pre, key=lambda k: int(k.split("_")[-1]))[-1]
+    hidden = agent.net_input(obs)
+    for name in sorted(pre, key=lambda k: int(k.split("_")[-1]))[:-1]:
+        hidden = jax.nn.relu(hidden @ pre[name]["kernel"] + pre[name]["bias"])
+    z = np.asarray(hidden @ pre[last]["kernel"] + pre[last]["bias"])
+    np.testing.assert_allclose(a[:, 0], p.v_max / (1 + np.exp(-z[:, 0])), rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(a[:, 1], p.w_max * np.tanh(z[:, 1]), rtol=1e-5, atol=1e-7)
+
+
+def test_one_update_moves_the_targets_by_tau():
+    cfg = DDPGConfig(**{**TINY, "tau": 0.25})
+    agent = make_train(cfg, ENV, ENV.default_params)
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    buf = ts.buffer
+    for i in range(3):  # a few random transitions (stepping the env eagerly is slow)
+        k1, k2, k3 = jax.random.split(jax.random.PRNGKey(10 + i), 3)
+        buf = replay.add(
+            buf,
+            {
+                "obs": jax.random.uniform(k1, (4, 12)),
+                "u": jax.random.uniform(k2, (4, 2), minval=-1.0, maxval=1.0),
+                "reward": -jax.random.uniform(k3, (4,)),
+                "terminated": jnp.array([False, False, True, False]),
+                "next_obs": jax.random.uniform(k3, (4, 12)),
+            },
+        )
+    learner = (
+        ts.params,
+        ts.critic_params,
+        ts.target_params,
+        ts.target_critic_params,
+        ts.actor_opt,
+        ts.critic_opt,
+        ts.updates,
+    )
+    new, (c_loss, _) = jax.jit(agent._update)(learner, buf, jax.random.PRNGKey(2))
+    assert np.isfinite(float(c_loss))
+    for online, old_t, new_t in [(new[0], learner[2], new[2]), (new[1], learner[3], new[3])]:
+        for o, t0, t1 in zip(*(jax.tree.leaves(x) for x in (online, old_t, new_t)), strict=True):
+            np.testing.assert_allclose(t1, 0.25 * o + 0.75 * t0, rtol=1e-5, atol=1e-7)
+    assert int(new[6]) == 1
+
+
+def test_ou_noise_reverts_and_restarts():
+    cfg = DDPGConfig(**{**TINY, "ou_theta": 0.5, "ou_dt": 0.1, "noise_sigma": 0.0})
+    agent = make_train(cfg, ENV, ENV.default_params)
+    x = jnp.ones((4, 2))
+    # No diffusion: x' = x - theta x dt.
+    np.testing.assert_allclose(agent._next_noise(x, jax.random.PRNGKey(0)), 0.95 * x, rtol=1e-6)
+    g = make_train(
+        DDPGConfig(**{**TINY, "noise": "gaussian", "noise_sigma": 0.2}), ENV, ENV.default_params
+    )
+    n = np.asarray(g._next_noise(jnp.zeros((20_000, 2)), jax.random.PRNGKey(1)))
+    assert abs(n.std() - 0.2) < 0.01 and abs(n.mean()) < 0.01
+
+
+def test_config_is_checked_by_name():
+    spec = AGENTS["ddpg"]
+    with pytest.raises(ConfigError, match="unknown config key 'lr'"):
+        config_from_dict(spec.config_cls, {"lr": 1e-3}, spec.base_config)
+    with pytest.raises(ConfigError, match="tau"):
+        config_from_dict(spec.config_cls, {"tau": 0.0}, spec.base_config)
+    with pytest.raises(ConfigError, match="noise"):
+        config_from_dict(spec.config_cls, {"noise": "pink"}, spec.base_config)
+    with pytest.raises(ConfigError, match="critic_action_layer"):
+        config_from_dict(spec.config_cls, {"critic_action_layer": 7}, spec.base_config)
+    with pytest.raises(ConfigError, match="continuous"):
+        make_train(DDPGConfig(**TINY), PositionEnv(continuous=False), ENV.default_params)
+    with pytest.raises(ConfigError, match="squash"):
+        make_train(DDPGConfig(**TINY, squash=("tanh",)), ENV, ENV.default_params)
+    # The paper's (authors') defaults.
+    d = DDPGConfig()
+    assert d.actor_hidden == (512, 512, 512) and d.critic_hidden == (512, 512, 512)
+    assert d.actor_lr == d.critic_lr == 5e-5 and d.gamma == 0.99 and d.tau == 1e-3
+    assert AGENTS["dqn-khepera"].base_config.hidden == (512, 512, 256)
+
+
+def test_ddpg_learns_to_reach_targets_without_obstacles():
+    # A short version of the task: targets 0.3 m away (6 s at full speed), 15 s limit and
+    # the Markov timeout (no -100 at the limit), small networks, faster learning rates.
+    params = ENV.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
+    cfg = DDPGConfig(
+        total_steps=48_000,
+        chunk_steps=16_000,
+        num_envs=16,
+        gradient_steps=8,
+        batch_size=128,
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
+        actor_lr=1e-3,
+        critic_lr=1e-3,
+        tau=0.005,
+        learning_starts=2_000,
+        buffer_size=48_000,
+        noise="gaussian",
+        noise_sigma=0.2,
+    )
+    agent = make_train(cfg, ENV, params)
+    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
+    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    for _ in range(cfg.num_chunks):
+        ts, _ = chunk(ts)
+    key = jax.random.PRNGKey(11)
+    pol = agent.policy()
+    greedy = jax.jit(jax.vmap(lambda p: rollout(ENV, params, pol, p, key, 200)))(ts.params)
+    rnd = summarize(rollout(ENV, params, random_policy(ENV, params), None, key, 200))
+    # Uniform random (v, w) drifts into a 5 cm circle 0.3 m away now and then (about 5 %).
+    assert rnd["success_rate"] < 0.15, rnd
+    for s in range(2):
+        learned = summarize(jax.tree.map(lambda x, s=s: x[s], greedy))
+        assert learned["success_rate"] > 0.8, (s, learned)
+        assert learned["collision_rate"] < 0.05, (s, learned)
+        # Straight-line time is 5 s (100 steps) plus turning on the spot (up to 4 s).
+        assert learned["mean_steps"] < 0.8 * params.max_steps, (s, learned)
+
+
+def test_resume_is_exact(tmp_path):
+    rc = dict(
+        env_id="rovernav/KheperaPositionContinuous-v0",
+        agent="ddpg",
+        seeds=2,
+        agent_config={
+            "total_steps": 1_536,
+            "chunk_steps": 512,
+            "num_envs": 4,
+            "learning_starts": 256,
+            "actor_hidden": [16],
+            "critic_hidden": [16],
+            "buffer_size": 2_000,
+            "batch_size": 32,
+            "gradient_steps": 2,
+        },
+        eval_episodes=4,
+    )
+    full = train(RunConfig(**rc), tmp_path / "full", progress=False)
+    part = train(RunConfig(**rc), tmp_path / "part", progress=False, max_chunks=1)
+    assert part["stopped_at_chunk"] == 0
+    resumed = train(RunConfig(**rc), tmp_path / "part", resume=True, progress=False)
+    # Every array of the final train state (actor, critic, targets, optimisers, replay,
+    # env state, noise, key) is bit-identical.
+    with (
+        np.load(tmp_path / "full" / "checkpoint.npz") as a,
+        np.load(tmp_path / "part" / "checkpoint.npz") as b,
+    ):
+        leaves = [k for k in a.files if k != "__meta__"]
+        assert sorted(leaves) == sorted(k for k in b.files if k != "__meta__")
+        for k in leaves:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    _, state, _ = load_run(tmp_path / "part")  # and the run restores through the driver
+    assert jax.tree.leaves(state.params)[0].shape[0] == 2
+    assert json_safe(full["per_seed"]) == json_safe(resumed["per_seed"])
+    rows = (tmp_path / "part" / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 3 * 2  # header + 3 chunks x 2 seeds, no duplicates
+    assert math.isfinite(float(rows[-1].split(",")[8]))  # the critic loss is logged

@@ -1,0 +1,189 @@
+"""``reproduce position-control`` end to end (tiny budget), its indices against a direct
+computation, and the CLI's refusal of an obstacle layout on the start or a target."""
+
+import csv
+import math
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from rovernav.agents.common.driver import UserError
+from rovernav.controllers import make_controller
+from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, PositionEnv
+from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
+from rovernav.experiments import position_control as pc
+from rovernav.experiments.report import RESULT_FIELDS
+
+TINY = {
+    "total_steps": 512,
+    "chunk_steps": 256,
+    "num_envs": 4,
+    "gradient_steps": 1,
+    "buffer_size": 512,
+    "learning_starts": 128,
+}
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pc") / "study"
+    mp = pytest.MonkeyPatch()
+    # The same code path with networks and budgets small enough for a test.
+    mp.setitem(pc.QUICK, "dqn", {**TINY, "hidden": (8,)})
+    mp.setitem(pc.QUICK, "ddpg", {**TINY, "actor_hidden": (8,), "critic_hidden": (8,)})
+    mp.setitem(pc.TRAIN_EVAL, True, 1)
+    try:
+        result = pc.reproduce(out, 1, True, None, progress=False)
+    finally:
+        mp.undo()
+    with open(out / "results.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames
+        rows = list(reader)
+    return out, result, header, rows
+
+
+def _value(rows, table, env, agent, metric, seed="0"):
+    hits = [
+        r
+        for r in rows
+        if (r["table"], r["env"], r["agent"], r["metric"], r["seed"])
+        == (table, env, agent, metric, seed)
+    ]
+    assert len(hits) == 1, (table, env, agent, metric, seed, len(hits))
+    return float(hits[0]["value"]) if hits[0]["value"] else math.nan
+
+
+def test_study_writes_every_table_and_figure(study):
+    out, result, header, rows = study
+    assert header == RESULT_FIELDS == ["table", "env", "agent", "metric", "seed", "value"]
+    for name in ("results.csv", "report.md", "trajectories.png", "distance.png", "study.json"):
+        assert (out / name).exists(), name
+    for arena in pc.ARENAS:
+        for method in pc.METHODS[arena]:
+            for task in pc.TASKS:
+                for metric in ("time", *INDEX_KEYS[1:], "reached"):
+                    _value(rows, task, arena, method, metric)
+    # Learned cells went through the runner; their training rows are there too.
+    for c in pc.cells(1, True):
+        assert (out / "cells" / c.name / "summary.json").exists()
+    assert {r["agent"] for r in rows if r["table"] == "training"} == set(pc.LEARNED)
+    text = (out / "report.md").read_text()
+    for title in pc.build_tables(result["rows"]):
+        assert f"## {title}" in text
+    assert text.count("(33.95)") == 1 and "(27.4)" in text  # the paper's figures beside ours
+    assert "Every test target reached without collision?" in text
+    assert "Wall-clock per cell" in text
+    # The classical controllers reach every test target; the untrained agents' misses are
+    # listed by name.
+    for arena in pc.ARENAS:
+        for method in pc.CLASSICAL[arena]:
+            assert _value(rows, "one-target", arena, method, "reached") == 1.0
+            assert _value(rows, "three-targets", arena, method, "success") == 1.0
+            assert f"- {pc.LABEL[method]}, {arena}: yes" in text
+    assert all(x["method"] in pc.LEARNED for x in result["misses"])
+
+
+def test_study_refuses_other_settings_in_the_same_folder(study):
+    out = study[0]
+    with pytest.raises(UserError, match="other settings"):
+        pc.reproduce(out, 2, True, None, progress=False)
+
+
+def _direct_run(env, params, name):
+    """A plain Python loop over env.step with the controller: the d(t) pieces."""
+    policy = make_controller(name, env, params)
+    act = jax.jit(policy.act)
+    step = jax.jit(env.step)
+    key = jax.random.PRNGKey(0)
+    obs, state = env.reset(key, params)
+    carry = policy.init(key, None)
+    start = float(obs[0])
+    dist, idx, nxt = [], [], []
+    for _ in range(params.max_steps):
+        action, carry = act(carry, obs, state, key)
+        obs, state, _, term, trunc, info = step(key, state, action, params)
+        dist.append(float(info["distance"]))
+        idx.append(int(info["target_index"]))
+        nxt.append(float(obs[0]))
+        if bool(term) or bool(trunc):
+            break
+    assert bool(info["is_success"]) and not bool(info["is_collision"])
+    return episode_indices(start, dist, idx, nxt, dt=float(params.dt))
+
+
+def test_classical_indices_equal_a_direct_computation(study):
+    rows = study[3]
+    # Villela, no obstacles, the single test target at 178 degrees (index 0).
+    env = PositionEnv(continuous=True)
+    direct = _direct_run(env, env.test_params(test_target=0), "villela")["per_target"][0]
+    for k in INDEX_KEYS:
+        ours = _value(rows, "one-target", "free", "villela", f"{k}@178")
+        assert ours == pytest.approx(direct[k], rel=1e-5), k
+    # IPC-Braitenberg among the obstacles, TP1-TP3 in sequence.
+    env = PositionEnv(continuous=True, obstacles=True, n_targets=3)
+    ind = _direct_run(env, env.test_params(), "ipc-braitenberg")
+    per = ind["per_target"]
+    for i in range(3):
+        ours = _value(rows, "three-targets", "obstacles", "ipc-braitenberg", f"time_tp{i + 1}")
+        assert ours == pytest.approx(per[i]["time"], rel=1e-9)
+    # Indices to float32 rounding: the same env and controller compiled into another program
+    # (vmapped over runs) drift apart by ~1e-5 over 1,500 steps of switching avoidance.
+    tol = 1e-4
+    for k in INDEX_KEYS[1:]:
+        mean = np.mean([p[k] for p in per])
+        assert _value(rows, "three-targets", "obstacles", "ipc-braitenberg", k) == pytest.approx(
+            mean, rel=tol
+        )
+        total = _value(rows, "three-targets", "obstacles", "ipc-braitenberg", f"total_{k}")
+        assert total == pytest.approx(ind["total"][k], rel=tol)
+    assert len(SEQUENCE_BEARINGS_DEG) == 3
+
+
+def rovernav(*args):
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    return subprocess.run(
+        [sys.executable, "-m", "rovernav.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    "overrides, what",
+    [
+        # The start moved onto the circle obstacle at (-0.448, 0.039).
+        (["start_x=-0.448", "start_y=0.039"], "overlaps the start"),
+        # Test targets pulled in to 0.45 m: the one at 45 degrees lands on a box.
+        (["test_radius=0.45"], "overlaps test target"),
+    ],
+)
+def test_cli_refuses_obstacles_on_the_start_or_a_target(overrides, what):
+    r = rovernav(
+        "eval",
+        "--env",
+        "rovernav/KheperaPositionContinuous-Obstacles-v0",
+        "--controller",
+        "villela-braitenberg",
+        "--episodes",
+        "1",
+        "--env-set",
+        *overrides,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rovernav: error: obstacle "), r.stderr
+    assert what in lines[0]
+
+
+def test_cli_reproduce_refuses_bad_seeds(tmp_path):
+    r = rovernav("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
+    assert not any(tmp_path.iterdir())
