@@ -61,7 +61,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.config import ConfigError, check_ranges
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -125,23 +125,19 @@ class DDPGConfig:
     and have no bank; the field is the driver's contract for envs that do."""
 
     def validate(self) -> None:
-        positive = [
-            "total_steps",
-            "num_envs",
-            "buffer_size",
-            "batch_size",
-            "train_freq",
-            "chunk_steps",
-        ]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.gradient_steps < 0 or self.learning_starts < 0 or self.scene_bank < 0:
-            raise ConfigError("gradient_steps, learning_starts and scene_bank must be >= 0")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
-        if not 0.0 < self.tau <= 1.0:
-            raise ConfigError(f"tau must be in (0, 1], got {self.tau}")
+        check_ranges(
+            self,
+            positive=(
+                "total_steps",
+                "num_envs",
+                "buffer_size",
+                "batch_size",
+                "train_freq",
+                "chunk_steps",
+            ),
+            nonnegative=("gradient_steps", "learning_starts", "scene_bank"),
+            discount=("gamma", "tau"),
+        )
         for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

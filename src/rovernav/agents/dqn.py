@@ -28,7 +28,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.config import ConfigError, check_ranges
 from rovernav.agents.common.networks import MLP
 from rovernav.envs.core import Dict
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -82,27 +82,22 @@ class DQNConfig:
     """Training scenes pre-generated per run (0: generate at every reset)."""
 
     def validate(self) -> None:
-        positive = [
-            "total_steps",
-            "num_envs",
-            "buffer_size",
-            "batch_size",
-            "train_freq",
-            "target_update_interval",
-            "chunk_steps",
-        ]
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.gradient_steps < 0 or self.her_k < 0 or self.scene_bank < 0:
-            raise ConfigError("gradient_steps, her_k and scene_bank must be >= 0")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
-        if self.lr <= 0:
-            raise ConfigError(f"lr must be > 0, got {self.lr}")
-        for name in ("eps_start", "eps_end", "exploration_fraction"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        check_ranges(
+            self,
+            positive=(
+                "total_steps",
+                "num_envs",
+                "buffer_size",
+                "batch_size",
+                "train_freq",
+                "target_update_interval",
+                "chunk_steps",
+                "lr",
+            ),
+            nonnegative=("gradient_steps", "her_k", "scene_bank"),
+            unit=("eps_start", "eps_end", "exploration_fraction"),
+            discount=("gamma",),
+        )
         if self.buffer_size < self.num_envs:
             raise ConfigError("buffer_size must be at least num_envs")
         if any(h <= 0 for h in self.hidden):

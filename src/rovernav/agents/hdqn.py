@@ -50,7 +50,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.config import ConfigError, check_ranges
 from rovernav.agents.common.networks import MLP
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -124,28 +124,29 @@ class HDQNConfig:
     """Training scenes pre-generated per run (0: generate at every reset)."""
 
     def validate(self) -> None:
-        for name in (
-            "total_steps",
-            "num_envs",
-            "buffer_size",
-            "batch_size",
-            "target_update_interval",
-            "chunk_steps",
-            "waypoint_spacing",
-            "waypoint_steps",
-        ):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
-        for name in ("gradient_steps", "hi_gradient_steps", "her_k", "scene_bank", "option_steps"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
-        if self.lr <= 0:
-            raise ConfigError(f"lr must be > 0, got {self.lr}")
-        for name in ("eps_start", "eps_end", "exploration_fraction"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        check_ranges(
+            self,
+            positive=(
+                "total_steps",
+                "num_envs",
+                "buffer_size",
+                "batch_size",
+                "target_update_interval",
+                "chunk_steps",
+                "waypoint_spacing",
+                "waypoint_steps",
+                "lr",
+            ),
+            nonnegative=(
+                "gradient_steps",
+                "hi_gradient_steps",
+                "her_k",
+                "scene_bank",
+                "option_steps",
+            ),
+            unit=("eps_start", "eps_end", "exploration_fraction"),
+            discount=("gamma",),
+        )
         if self.buffer_size < self.num_envs:
             raise ConfigError("buffer_size must be at least num_envs")
         if any(h <= 0 for h in (*self.hidden, *self.hi_hidden)):

@@ -146,3 +146,42 @@ class Env(ABC, Generic[TState, TParams]):
     @abstractmethod
     def render(self, state: TState, params: TParams) -> np.ndarray:
         """An ``(H, W, 3)`` uint8 picture of one (unbatched) state."""
+
+
+def coerce_overrides(
+    base: Any, overrides: dict[str, Any], error: type[Exception], raw: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """``overrides`` for the params dataclass ``base``, typed like its defaults.
+
+    Unknown keys and values that do not fit a bool / int / float field raise ``error``
+    naming the key (strings from the command line are accepted). Keys in ``raw``, and
+    fields of other types, are passed through for the env to check.
+    """
+    fields = base.__dataclass_fields__
+    unknown = set(overrides) - set(fields)
+    if unknown:
+        known = ", ".join(sorted(fields))
+        raise error(f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})")
+    typed = {}
+    for k, v in overrides.items():
+        kind = type(getattr(base, k))
+        if k in raw:
+            typed[k] = v
+        elif kind is bool:
+            if isinstance(v, str) and v.lower() in ("true", "false", "1", "0"):
+                typed[k] = v.lower() in ("true", "1")
+            elif isinstance(v, bool | np.bool_) or v in (0, 1):
+                typed[k] = bool(v)
+            else:
+                raise error(f"env parameter {k!r}: cannot use {v!r} as bool")
+        elif kind in (int, float):
+            try:
+                fv = float(v)
+                if kind is int and not fv.is_integer():
+                    raise ValueError(v)
+                typed[k] = kind(fv)
+            except (TypeError, ValueError):
+                raise error(f"env parameter {k!r}: cannot use {v!r} as {kind.__name__}") from None
+        else:
+            typed[k] = v
+    return typed

@@ -79,3 +79,34 @@ def parse_overrides(items: typing.Sequence[str]) -> dict[str, str]:
 
 def config_to_json(cfg: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def check_ranges(
+    cfg: Any,
+    positive: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+    unit: tuple[str, ...] = (),
+    discount: tuple[str, ...] = (),
+) -> None:
+    """The range checks every agent config shares; raises ``ConfigError`` naming the field.
+
+    ``positive``: > 0; ``nonnegative``: >= 0; ``unit``: in [0, 1]; ``discount``: in (0, 1].
+    """
+    import math
+
+    for name in positive:
+        v = getattr(cfg, name)
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"{name} must be > 0, got {v}")
+    for name in nonnegative:
+        v = getattr(cfg, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise ConfigError(f"{name} must be >= 0, got {v}")
+    for name in unit:
+        v = getattr(cfg, name)
+        if not 0.0 <= v <= 1.0:
+            raise ConfigError(f"{name} must be in [0, 1], got {v}")
+    for name in discount:
+        v = getattr(cfg, name)
+        if not 0.0 < v <= 1.0:
+            raise ConfigError(f"{name} must be in (0, 1], got {v}")

@@ -70,7 +70,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from rovernav.envs.core import Box, Dict, Discrete, Env
+from rovernav.envs.core import Box, Dict, Discrete, Env, coerce_overrides
 from rovernav.envs.mars.generator import (
     SceneConfigError,
     bfs_distance,
@@ -210,25 +210,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
     def make_params(self, **overrides: Any) -> MarsParams:
         """Default params with ``overrides``, validated (raises ``SceneConfigError``)."""
         base = self.default_params
-        unknown = set(overrides) - set(base.__dataclass_fields__)
-        if unknown:
-            known = ", ".join(sorted(base.__dataclass_fields__))
-            raise SceneConfigError(f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})")
-        typed = {}
-        for k, v in overrides.items():
-            kind = type(getattr(base, k))
-            if kind in (int, float):
-                try:
-                    fv = float(v)
-                    if kind is int and not fv.is_integer():
-                        raise ValueError(v)
-                    typed[k] = kind(fv)
-                except (TypeError, ValueError):
-                    raise SceneConfigError(
-                        f"env parameter {k!r}: cannot use {v!r} as {kind.__name__}"
-                    ) from None
-            else:
-                typed[k] = v
+        typed = coerce_overrides(base, overrides, SceneConfigError)
         params = base.replace(**typed)
         self.validate(params)
         return params
@@ -285,20 +267,26 @@ class MarsEnv(Env[MarsState, MarsParams]):
             parts.append(jax.tree.map(lambda x, n=n: x[:n], gen(keys, params)))
         return jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
 
-    def state_from_map(self, obstacles, start, goal) -> MarsState:
-        """The start state of a hand-made scene (bool ``(H, W)`` map, (row, col) cells)."""
+    def check_hand_map(self, obstacles, cells) -> jax.Array:
+        """bool ``(H, W)`` map, after checking its shape and that every ``(name, cell)``
+        lies on the map and on a free cell (raises ``SceneConfigError`` naming it)."""
         obst = jnp.asarray(obstacles, bool)
         if obst.shape != (self.height, self.width):
             raise SceneConfigError(
                 f"map shape {obst.shape} does not match the env's {(self.height, self.width)}"
             )
-        start = jnp.asarray(start, jnp.int32)
-        goal = jnp.asarray(goal, jnp.int32)
-        for name, cell in (("start", start), ("goal", goal)):
+        for name, cell in cells:
             if not (0 <= int(cell[0]) < self.height and 0 <= int(cell[1]) < self.width):
                 raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is off the map")
             if bool(obst[cell[0], cell[1]]):
                 raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is an obstacle")
+        return obst
+
+    def state_from_map(self, obstacles, start, goal) -> MarsState:
+        """The start state of a hand-made scene (bool ``(H, W)`` map, (row, col) cells)."""
+        start = jnp.asarray(start, jnp.int32)
+        goal = jnp.asarray(goal, jnp.int32)
+        obst = self.check_hand_map(obstacles, [("start", start), ("goal", goal)])
         dist = bfs_distance(~obst, start)
         return MarsState(
             bits=window_bits(obst, self.window),

@@ -209,20 +209,12 @@ class MarsMultiEnv(MarsEnv):
 
     def state_from_map(self, obstacles, start, goals) -> MultiState:
         """Start state of a hand-made scene (bool ``(H, W)`` map, ``goals`` (K, 2))."""
-        obst = jnp.asarray(obstacles, bool)
-        if obst.shape != (self.height, self.width):
-            raise SceneConfigError(
-                f"map shape {obst.shape} does not match the env's {(self.height, self.width)}"
-            )
         start = jnp.asarray(start, jnp.int32)
         goals = jnp.asarray(goals, jnp.int32).reshape(-1, 2)
         if goals.shape[0] != self.n_goals:
             raise SceneConfigError(f"need {self.n_goals} goals, got {goals.shape[0]}")
-        for name, cell in [("start", start)] + [(f"goal {i}", g) for i, g in enumerate(goals)]:
-            if not (0 <= int(cell[0]) < self.height and 0 <= int(cell[1]) < self.width):
-                raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is off the map")
-            if bool(obst[cell[0], cell[1]]):
-                raise SceneConfigError(f"{name} {tuple(int(v) for v in cell)} is an obstacle")
+        named = [("start", start)] + [(f"goal {i}", g) for i, g in enumerate(goals)]
+        obst = self.check_hand_map(obstacles, named)
         free = ~obst
         sources = jnp.concatenate([start[None], goals], axis=0)
         d = jax.vmap(lambda s: bfs_distance(free, s))(sources)

@@ -106,7 +106,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from rovernav.envs.core import Box, Discrete, Env
+from rovernav.envs.core import Box, Discrete, Env, coerce_overrides
 from rovernav.envs.position.layout import (
     DEFAULT_LAYOUT,
     Layout,
@@ -231,34 +231,10 @@ class PositionEnv(Env[PositionState, PositionParams]):
         for obstacles on the start or a target.
         """
         base = self.default_params
-        fields = base.__dataclass_fields__
-        unknown = set(overrides) - set(fields)
-        if unknown:
-            known = ", ".join(sorted(fields))
-            raise PositionConfigError(
-                f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})"
-            )
-        typed = {}
-        for k, v in overrides.items():
-            kind = type(getattr(base, k))
-            if kind is bool:
-                if isinstance(v, str) and v.lower() in ("true", "false", "1", "0"):
-                    typed[k] = v.lower() in ("true", "1")
-                elif isinstance(v, (bool, np.bool_)) or v in (0, 1):
-                    typed[k] = bool(v)
-                else:
-                    raise PositionConfigError(f"env parameter {k!r}: cannot use {v!r} as bool")
-            elif kind in (int, float):
-                try:
-                    fv = float(v)
-                    if kind is int and not fv.is_integer():
-                        raise ValueError(v)
-                    typed[k] = kind(fv)
-                except (TypeError, ValueError):
-                    raise PositionConfigError(
-                        f"env parameter {k!r}: cannot use {v!r} as {kind.__name__}"
-                    ) from None
-            elif k in ("test_bearings", "sequence_bearings"):
+        raw = ("test_bearings", "sequence_bearings", "scene")
+        typed = coerce_overrides(base, overrides, PositionConfigError, raw=raw)
+        for k, v in list(typed.items()):
+            if k in ("test_bearings", "sequence_bearings"):
                 typed[k] = jnp.asarray(np.asarray(v, np.float32).reshape(-1))
             elif k == "scene":
                 if not isinstance(v, Scene) or v.shape != base.scene.shape:
@@ -266,8 +242,6 @@ class PositionEnv(Env[PositionState, PositionParams]):
                         f"env parameter 'scene' must be a Scene of padded shape "
                         f"{base.scene.shape} (the env's static shape)"
                     )
-                typed[k] = v
-            else:
                 typed[k] = v
         params = base.replace(**typed)
         self.validate(params)
