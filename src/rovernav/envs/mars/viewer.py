@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
+
+from rovernav.envs.media import write_gif, write_png
+
+__all__ = ["render_state", "write_gif", "write_png"]
 
 SAND = np.array([222, 170, 120], np.uint8)
 ROCK = np.array([92, 52, 36], np.uint8)
@@ -94,22 +97,3 @@ def render_state(
             if int(k) > 0:
                 _draw_digit(big, int(row), int(col), cell, int(k))
     return big
-
-
-def write_png(frame: np.ndarray, path: str | Path) -> Path:
-    import imageio.v3 as iio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(path, frame)
-    return path
-
-
-def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0) -> Path:
-    """Write ``frames`` (same shape) as a looping GIF."""
-    import imageio.v2 as imageio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
-    return path

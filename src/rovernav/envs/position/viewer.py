@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rovernav.envs.media import write_gif as _write_gif
+from rovernav.envs.media import write_png
 from rovernav.envs.sim.sensors import KHEPERA_IV_IR_ANGLES_DEG
 
 FLOOR = "#f4f1ea"
@@ -165,21 +167,6 @@ def episode_frames(env, params, first_state, states, every: int = 10, size: int 
     return frames
 
 
-def write_png(frame: np.ndarray, path: str | Path) -> Path:
-    """Write one RGB frame as PNG (parent folders are created)."""
-    import imageio.v3 as iio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(path, frame)
-    return path
-
-
 def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) -> Path:
-    """Write ``frames`` (same shape) as a looping GIF."""
-    import imageio.v2 as imageio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
-    return path
+    """Write ``frames`` as a looping GIF (10 frames/s: two per second of robot time)."""
+    return _write_gif(frames, path, fps)
