@@ -105,8 +105,9 @@ class HDQNConfig:
 
     Measured on Mars 10x10 with 3 goals, 200k steps, 2 seeds, greedy success on 1,000 fresh
     scenes: GDH-DQN 70.8 % with the lattice vs 87.0 % without; H-DQN 4.9 % with it vs
-    0.1 % without (its controller, without hindsight, learns only short hops). So GDH-DQN
-    uses the goals alone and H-DQN the lattice too: each baseline in its better form."""
+    0.1 % without (the latter at a (H + W) / 2 budget; its controller, without hindsight,
+    learns only short hops). So GDH-DQN uses the goals alone and H-DQN the lattice too.
+    (H-DQN's best measured form was 10.6 %: lattice, (H + W) / 2, ``retry_failed``.)"""
     retry_failed: bool = False
     """Let the high level pick again the node whose option just ran out of steps (off: that
     node is masked for one choice, so a low level stuck in a loop is sent elsewhere)."""
@@ -114,8 +115,8 @@ class HDQNConfig:
     waypoint_spacing: int = 2
     """Offset (cells) of the lattice nodes; at most the window radius."""
     option_steps: int = 0
-    """Low-level step budget for a task goal (0: H + W, the single-goal episode limit;
-    (H + W) // 2 gave 82.7 % instead of 87.0 %, and 5 steps 61.1 %, on 10x10)."""
+    """Low-level step budget for a task goal (0: H + W, the single-goal episode limit).
+    GDH-DQN on 10x10: H + W 87.0 %, (H + W) // 2 85.1 %, 5 steps 61.1 %."""
     waypoint_steps: int = 6
     """Low-level step budget for a lattice node."""
     chunk_steps: int = 20_000
