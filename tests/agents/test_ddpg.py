@@ -68,15 +68,7 @@ def test_one_update_moves_the_targets_by_tau():
                 "next_obs": jax.random.uniform(k3, (4, 12)),
             },
         )
-    learner = (
-        ts.params,
-        ts.critic_params,
-        ts.target_params,
-        ts.target_critic_params,
-        ts.actor_opt,
-        ts.critic_opt,
-        ts.updates,
-    )
+    learner = agent.learner(ts)
     new, (c_loss, _) = jax.jit(agent._update)(learner, buf, jax.random.PRNGKey(2))
     assert np.isfinite(float(c_loss))
     for online, old_t, new_t in [(new[0], learner[2], new[2]), (new[1], learner[3], new[3])]:

@@ -3,9 +3,6 @@ computation, and the CLI's refusal of an obstacle layout on the start or a targe
 
 import csv
 import math
-import os
-import subprocess
-import sys
 
 import jax
 import numpy as np
@@ -144,17 +141,6 @@ def test_classical_indices_equal_a_direct_computation(study):
     assert len(SEQUENCE_BEARINGS_DEG) == 3
 
 
-def rovernav(*args):
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
-    return subprocess.run(
-        [sys.executable, "-m", "rovernav.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-
-
 @pytest.mark.parametrize(
     "overrides, what",
     [
@@ -164,8 +150,8 @@ def rovernav(*args):
         (["test_radius=0.45"], "overlaps test target"),
     ],
 )
-def test_cli_refuses_obstacles_on_the_start_or_a_target(overrides, what):
-    r = rovernav(
+def test_cli_refuses_obstacles_on_the_start_or_a_target(cli, overrides, what):
+    r = cli(
         "eval",
         "--env",
         "rovernav/KheperaPositionContinuous-Obstacles-v0",
@@ -182,8 +168,8 @@ def test_cli_refuses_obstacles_on_the_start_or_a_target(overrides, what):
     assert what in lines[0]
 
 
-def test_cli_reproduce_refuses_bad_seeds(tmp_path):
-    r = rovernav("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
+def test_cli_reproduce_refuses_bad_seeds(cli, tmp_path):
+    r = cli("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
     assert not any(tmp_path.iterdir())

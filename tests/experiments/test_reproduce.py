@@ -2,9 +2,6 @@
 
 import csv
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -68,17 +65,6 @@ def test_finished_cells_are_reused_and_unfinished_rerun(in_process, tmp_path):
     assert results(out, CELLS[1])[0] == results(in_process, CELLS[1])[0]
 
 
-def rovernav(*args):
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
-    return subprocess.run(
-        [sys.executable, "-m", "rovernav.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
-
-
 @pytest.mark.parametrize(
     "args, needle",
     [
@@ -88,16 +74,16 @@ def rovernav(*args):
         (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT"),
     ],
 )
-def test_bad_input_one_line_exit_2(tmp_path, args, needle):
+def test_bad_input_one_line_exit_2(cli, tmp_path, args, needle):
     out = tmp_path / "out"
-    r = rovernav(*args, "--out", out)
+    r = cli(*args, "--out", out)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rovernav: error:") and needle in lines[0]
     assert "Traceback" not in r.stderr
 
 
-def test_partly_finished_folder_keeps_its_cells(in_process, tmp_path):
+def test_partly_finished_folder_keeps_its_cells(cli, in_process, tmp_path):
     import shutil
 
     out = tmp_path / "study"
@@ -106,7 +92,7 @@ def test_partly_finished_folder_keeps_its_cells(in_process, tmp_path):
     before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
     # Other settings than the folder's: refused; unreachable Ray: refused; nothing changes.
     for args in (["--seeds", "3"], ["--seeds", "2", "--ray", "127.0.0.1:1"]):
-        r = rovernav("reproduce", "gdh-dqn", "--quick", "--out", out, *args)
+        r = cli("reproduce", "gdh-dqn", "--quick", "--out", out, *args)
         assert r.returncode == 2 and r.stderr.startswith("rovernav: error:"), r.stderr
     after = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
     assert before == after

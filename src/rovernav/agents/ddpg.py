@@ -401,6 +401,20 @@ class DDPG:
         x = self.net_input(batch["obs"])
         return -jnp.mean(self.critic.apply(critic, x, self.actor.apply(actor, x)))
 
+    @staticmethod
+    def learner(ts) -> tuple:
+        """What one gradient step reads and writes: (actor, critic, their targets, both
+        optimiser states, updates done), in the order ``_update`` takes and returns."""
+        return (
+            ts.params,
+            ts.critic_params,
+            ts.target_params,
+            ts.target_critic_params,
+            ts.actor_opt,
+            ts.critic_opt,
+            ts.updates,
+        )
+
     def _update(self, learner, buffer: replay.ReplayState, key: jax.Array):
         """One gradient step of critic then actor, then the soft target updates."""
         actor, critic, t_actor, t_critic, a_opt, c_opt, updates = learner
@@ -437,15 +451,7 @@ class DDPG:
         nan = jnp.float32(jnp.nan)
         if cfg.gradient_steps > 0:
             key, sub = jax.random.split(ts.key)
-            learner = (
-                ts.params,
-                ts.critic_params,
-                ts.target_params,
-                ts.target_critic_params,
-                ts.actor_opt,
-                ts.critic_opt,
-                ts.updates,
-            )
+            learner = self.learner(ts)
             keys = jax.random.split(sub, cfg.gradient_steps)
             if cfg.gradient_steps == 1:
                 learner, (c_loss, a_loss) = grad_step(learner, keys[0])
