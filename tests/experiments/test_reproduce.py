@@ -1,6 +1,7 @@
 """The study runner: resumable cells, Ray equals in-process, the report's files."""
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -63,6 +64,24 @@ def test_finished_cells_are_reused_and_unfinished_rerun(in_process, tmp_path):
     assert first.stat().st_mtime_ns == stamp
     assert any("reuse" in line and CELLS[0].name in line for line in logs)
     assert results(out, CELLS[1])[0] == results(in_process, CELLS[1])[0]
+
+
+def test_cells_trained_with_other_settings_are_refused_untouched(in_process, tmp_path):
+    import shutil
+
+    from rovernav.agents.common.driver import UserError
+
+    out = tmp_path / "study"
+    shutil.copytree(in_process, out)
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    # The same study after an upgrade that changed the budget of one cell.
+    changed = [CELLS[0], dataclasses.replace(CELLS[1], agent_config={**TINY, "hidden": [32]})]
+    with pytest.raises(UserError, match=f"cell {CELLS[1].name} .* other settings \\(hidden\\)"):
+        run_cells(changed, out, progress=False, log=lambda s: None)
+    after = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert before == after
+    # The unchanged cells pass the check: nothing to run.
+    assert run_cells(CELLS, out, progress=False, log=lambda s: None) == {}
 
 
 @pytest.mark.parametrize(

@@ -26,17 +26,24 @@ only without a collision; the indices of a run that did not reach its target are
 Training budget. The paper's text gives none; its authors' public scripts train for
 800,000 steps with one gradient step per step, networks 512 units wide. On the 2-core
 reference machine one such update takes about 12 ms (DDPG, batch 32) and 4 ms (DQN), so
-that budget is some 2.7 h (DDPG) and 0.9 h (DQN) per seed and arena. The full study
-takes 200,000 steps per seed with a gradient step every 8 env steps (25,000 updates): for
-10 seeds about 2 to 2.5 hours in all on that machine, estimated from those rates (it has
-not been run to the end there). To make up part of the 32x fewer updates it raises the
-learning rates: DDPG to Lillicrap et al.'s 1e-4 (actor) and 1e-3 (critic) instead of
-5e-5, DQN to 5e-4 instead of 1.5e-4. Networks, discount, batch and noise stay the
-authors'; epsilon falls 1 -> 0.1 over the first 75 % of the (shorter) run as theirs did;
-the replay holds the whole run, as the authors' DDPG replay did (their DQN kept the last
-600,000 of 800,000). ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per 16 env steps):
-the same code path in a few minutes, far too short for the learned agents to learn; its
-learned rows say nothing about DQN or DDPG.
+that budget is some 2.7 h (DDPG) and 0.9 h (DQN) per seed and arena: 10 seeds do not fit
+in a working day there. Cutting the updates instead does not work: with the 512-wide
+networks and 25,000 updates in 200,000 steps (measured, one seed), DDPG reached no training
+target at all (every episode ran into the time limit) and DQN reached them in the free
+arena but none in the obstacle arena. So the full study keeps the authors' one gradient
+step per env step and shrinks the networks to 64-64 (``STUDY_NETS``), which is what fits:
+400,000 steps and 400,000 updates per seed (``FULL_STEPS``), every seed of an agent
+vmapped in one program. Measured on one seed before choosing (200,000 steps, training
+targets, greedy): DDPG 64-64 reached 100 % free / 69 % with obstacles, DQN 64-64 100 % /
+42 %; at 400,000 steps DDPG with obstacles 78 %. The learning rates: DDPG Lillicrap et
+al.'s 1e-4 (actor) and 1e-3 (critic); DQN 1e-4 with double-DQN targets and a hard target
+copy every 1,000 updates, because at 16 updates per vector step the authors' copy every
+100 updates (with lr 1.5e-4 or 5e-4) made the Q-values diverge (loss 1e3-1e5, measured).
+Discount, batch, OU noise, epsilon (1 -> 0.1 over the first 75 % of the run) and warm-up
+stay the authors'; the replay holds the whole run. The agents' own defaults
+(``rovernav train``) stay the authors' full settings. ``--quick`` runs 2 seeds for 16,000
+steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
+short for the learned agents to learn; its learned rows say nothing about DQN or DDPG.
 """
 
 from __future__ import annotations
@@ -77,20 +84,28 @@ TEST_KEY = 2022
 #: Index order of the paper's tables.
 PAPER_INDEX_ORDER = ("ise", "iae", "itse", "itae")
 
-#: Budget of the full study (see the module docstring), per learned agent.
+#: Budget of the full study (see the module docstring), per learned agent: networks 64-64,
+#: one gradient step per env step (16 per vector step of 16 envs), as many updates as steps.
+STUDY_NETS = (64, 64)
+FULL_STEPS = 400_000
 FULL: dict[str, dict[str, Any]] = {
     "dqn": {
-        "total_steps": 200_000,
+        "hidden": STUDY_NETS,
+        "total_steps": FULL_STEPS,
         "chunk_steps": 20_000,
-        "gradient_steps": 2,
-        "buffer_size": 200_000,
-        "lr": 5e-4,
+        "gradient_steps": 16,
+        "buffer_size": FULL_STEPS,
+        "lr": 1e-4,
+        "double_dqn": True,
+        "target_update_interval": 1_000,
     },
     "ddpg": {
-        "total_steps": 200_000,
+        "actor_hidden": STUDY_NETS,
+        "critic_hidden": STUDY_NETS,
+        "total_steps": FULL_STEPS,
         "chunk_steps": 20_000,
-        "gradient_steps": 2,
-        "buffer_size": 200_000,
+        "gradient_steps": 16,
+        "buffer_size": FULL_STEPS,
         "actor_lr": 1e-4,
         "critic_lr": 1e-3,
     },
@@ -103,8 +118,8 @@ QUICK_COMMON = {
     "learning_starts": 2_000,
 }
 QUICK = {
-    "dqn": {**QUICK_COMMON, "lr": 5e-4},
-    "ddpg": {**QUICK_COMMON, "actor_lr": 1e-4, "critic_lr": 1e-3},
+    "dqn": {**FULL["dqn"], **QUICK_COMMON},
+    "ddpg": {**FULL["ddpg"], **QUICK_COMMON},
 }
 #: Greedy episodes on the training distribution that the driver reports per seed.
 TRAIN_EVAL = {False: 100, True: 8}
@@ -679,6 +694,23 @@ public), so times with obstacles compare only loosely.
 """
 
 
+def budget_line(quick: bool) -> str:
+    """The learned agents' training budget, as the report states it."""
+    from rovernav.agents import get_agent
+
+    b = QUICK if quick else FULL
+    dqn, ddpg = b["dqn"], b["ddpg"]
+    n_envs = get_agent(LEARNED["dqn"]).base_config.num_envs
+    updates = dqn["total_steps"] * dqn["gradient_steps"] // n_envs
+    return (
+        f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, "
+        f"{updates:,} gradient steps (batch 32); networks DQN "
+        f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
+        f"{'-'.join(map(str, ddpg['actor_hidden']))} (the authors': 512 wide, 800,000 steps "
+        "and updates; why the study differs: experiments/position_control.py)."
+    )
+
+
 def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str:
     tables = build_tables(rows)
     parts = [
@@ -690,6 +722,8 @@ def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str
         f"Settings: {json.dumps(settings)}",
         "",
         f"Machine: {report.machine_line()}",
+        "",
+        budget_line(settings.get("quick", False)),
         "",
         f"Wall-clock: {sum(walls.values()):.0f} s over the cells and test runs "
         f"(this invocation: {total_wall:.0f} s).",

@@ -60,6 +60,35 @@ def cell_done(out: Path, cell: Cell) -> bool:
     return (out / "cells" / cell.name / "summary.json").exists()
 
 
+def _as_json(value: Any) -> Any:
+    return json.loads(json.dumps(value))
+
+
+def check_cells(out: Path, cells: list[Cell]) -> None:
+    """Refuse a folder whose cells were trained with other settings than these cells'
+    (say, by an older rovernav with another budget): reusing them would mix budgets in
+    one table, rerunning them would discard finished work. Checked before anything runs."""
+    for c in cells:
+        path = out / "cells" / c.name / "config.json"
+        if not path.exists():
+            continue
+        try:
+            have = json.loads(path.read_text())
+        except ValueError:
+            raise UserError(f"{path} is not valid JSON; choose another --out") from None
+        want = _as_json(c.run_config().to_json())
+        saved_agent = have.get("agent_config", {})
+        diff = sorted(k for k, v in want["agent_config"].items() if saved_agent.get(k) != v)
+        diff += sorted(
+            k for k in ("env_id", "agent", "seeds", "eval_episodes") if have.get(k) != want[k]
+        )
+        if diff:
+            raise UserError(
+                f"cell {c.name} in {out} was trained with other settings ({', '.join(diff)}); "
+                "choose another --out"
+            )
+
+
 def check_output(out: Path, settings: dict[str, Any]) -> None:
     """Refuse an output folder that holds something else (before anything is written)."""
     marker = out / "study.json"
@@ -139,6 +168,7 @@ def run_cells(
     log: Callable[[str], None] = print,
 ) -> dict[str, float]:
     """Run every unfinished cell; returns the wall-clock of the cells run now."""
+    check_cells(out, cells)
     todo = [c for c in cells if not cell_done(out, c)]
     for c in cells:
         if c not in todo:
