@@ -173,3 +173,49 @@ def test_cli_reproduce_refuses_bad_seeds(cli, tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
     assert not any(tmp_path.iterdir())
+
+
+def test_ordering_lines_check_the_papers_ordering_per_metric():
+    rows = []
+
+    def add(agent, value, seed=0, task="one-target", arena="free", metrics=None):
+        for k in metrics or ("time", "ise", "iae", "itse", "itae"):
+            rows.append(
+                {
+                    "table": task,
+                    "env": arena,
+                    "agent": agent,
+                    "metric": k,
+                    "seed": seed,
+                    "value": value,
+                }
+            )
+
+    # One target, free arena: DDPG 1 <= DQN mean(2, 4) = 3 < min(IPC 5, Villela 6) holds on
+    # every metric, except ISE where Villela (2.5) beats DQN.
+    add("ddpg", 1.0)
+    add("dqn", 2.0, seed=0)
+    add("dqn", 4.0, seed=1)
+    add("dqn", float("nan"), seed=2)  # a seed that reached nothing: left out of the mean
+    add("ipc", 5.0)
+    add("villela", 6.0, metrics=("time", "iae", "itse", "itae"))
+    add("villela", 2.5, metrics=("ise",))
+    for m, v in (("ddpg", 1.0), ("dqn", 0.5)):
+        rows.append(
+            {
+                "table": "one-target",
+                "env": "free",
+                "agent": m,
+                "metric": "reached",
+                "seed": 0,
+                "value": v,
+            }
+        )
+    lines = pc.ordering_lines(rows)
+    first = next(x for x in lines if x.startswith("- one-target, free arena"))
+    assert "time 1.00 / 3.00 / 5.00 (IPC) holds" in first
+    assert "ISE 1.00 / 3.00 / 2.50 (Villela) does not hold" in first
+    assert "Holds on 4 of 5" in first and "DQN 50 % of targets" in first
+    # Tables with no learned rows (say, an untrained arena): never "holds".
+    other = next(x for x in lines if x.startswith("- three-targets, obstacle arena"))
+    assert "Holds on 0 of 5" in other

@@ -600,6 +600,46 @@ def reach_lines(rows: list[dict[str, Any]], misses: list[dict[str, Any]]) -> lis
     return lines
 
 
+def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The paper's ordering, DDPG <= DQN < the best classical controller, checked per
+    table and metric (lower is better) on the means the tables print; a learned agent's
+    mean is over the targets its seeds reached, so its coverage is stated beside it."""
+    g = report.group(rows)
+    metrics = ("time", *PAPER_INDEX_ORDER)
+    lines = []
+    for task in TASKS:
+        for arena in ARENAS:
+
+            def mean(m, k, task=task, arena=arena):
+                v = np.asarray(g.get((task, arena, m, k), []), np.float64)
+                v = v[np.isfinite(v)]
+                return float(v.mean()) if v.size else float("nan")
+
+            parts, held = [], 0
+            for k in metrics:
+                best = min(CLASSICAL[arena], key=lambda m, k=k: _nan_high(mean(m, k)))
+                d, q, c = mean("ddpg", k), mean("dqn", k), mean(best, k)
+                ok = bool(d <= q < c)  # False when any is NaN
+                held += ok
+                parts.append(
+                    f"{k.upper() if k != 'time' else 'time'} {d:.2f} / {q:.2f} / {c:.2f} "
+                    f"({LABEL[best]}) {'holds' if ok else 'does not hold'}"
+                )
+            key, what = ("reached", "targets") if task == "one-target" else ("success", "tours")
+            cover = ", ".join(f"{LABEL[m]} {100 * mean(m, key):.0f} % of {what}" for m in LEARNED)
+            where = "free arena" if arena == "free" else "obstacle arena"
+            lines.append(
+                f"- {task}, {where}: DDPG / DQN / best classical: {'; '.join(parts)}. "
+                f"Holds on {held} of {len(metrics)} "
+                f"(learned means over what they reached: {cover})."
+            )
+    return lines
+
+
+def _nan_high(x: float) -> float:
+    return x if np.isfinite(x) else float("inf")
+
+
 def miss_table(misses: list[dict[str, Any]], limit: int = 40) -> tuple[list[str], list[list[str]]]:
     header = ["arena", "method", "seed", "task", "run", "outcome"]
     body = [
@@ -738,6 +778,8 @@ def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str
         ]
     for title, (header, body) in tables.items():
         parts += [f"## {title}", "", report.markdown_table(header, body), ""]
+    parts += ["## The paper's ordering: DDPG <= DQN < the best classical controller?", ""]
+    parts += ordering_lines(rows) + [""]
     parts += ["## Every test target reached without collision?", ""]
     parts += reach_lines(rows, misses) + [""]
     if misses:
@@ -789,6 +831,9 @@ def print_tables(rows, misses) -> None:
         for row in body:
             t.add_row(*row)
         console.print(t)
+    console.print("The paper's ordering, DDPG <= DQN < the best classical controller?")
+    for line in ordering_lines(rows):
+        console.print(line)
     console.print("Every test target reached without collision?")
     for line in reach_lines(rows, misses):
         console.print(line)
