@@ -219,3 +219,33 @@ def test_ordering_lines_check_the_papers_ordering_per_metric():
     # Tables with no learned rows (say, an untrained arena): never "holds".
     other = next(x for x in lines if x.startswith("- three-targets, obstacle arena"))
     assert "Holds on 0 of 5" in other
+
+
+def test_a_tour_that_collides_keeps_the_legs_it_finished():
+    # Hand-made tour, dt = 0.05 s: TP1 reached on step 1 (d 0.1 -> 0.075 -> 0.04), then a
+    # collision on the way to TP2 (d 0.55 -> 0.5 -> 0.45 -> 0.4).
+    tr = {
+        "start_distance": np.float32(0.1),
+        "distance": np.array([0.075, 0.04, 0.5, 0.45, 0.4]),
+        "target_index": np.array([0, 0, 1, 1, 1]),
+        "next_distance": np.array([0.075, 0.55, 0.5, 0.45, 0.4]),
+        "alive": np.ones(5, bool),
+        "success": np.bool_(False),
+        "collision": np.bool_(True),
+        "steps": np.int32(5),
+    }
+    per = pc.run_indices(tr, 0.05)
+    assert len(per) == 1
+    assert per[0]["time"] == pytest.approx(0.1)
+    assert per[0]["iae"] == pytest.approx(0.05 * ((0.1 + 0.075) / 2 + (0.075 + 0.04) / 2))
+    rows, misses = pc.three_target_rows("free", "dqn", 0, tr, 0.05)
+    got = {r["metric"]: r["value"] for r in rows}
+    assert got["time_tp1"] == pytest.approx(0.1) and np.isnan(got["time_tp2"])
+    assert got["reached"] == pytest.approx(1 / 3) and got["success"] == 0.0
+    assert got["collision"] == 1.0 and np.isnan(got["total_iae"])
+    assert [m["what"] for m in misses] == ["TP1-TP3 (stopped on the way to TP2)"]
+    # The same run without the collision but out of time: the same leg counts.
+    assert len(pc.run_indices({**tr, "collision": np.bool_(False)}, 0.05)) == 1
+    # A one-target run that collides reaches nothing.
+    one = {**tr, "target_index": np.zeros(5, int)}
+    assert pc.run_indices(one, 0.05) == []

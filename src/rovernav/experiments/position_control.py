@@ -20,8 +20,9 @@ heading 0, 2,000-step limit = 100 s), through the one rollout path
 For every run the time to reach the target and IAE, ISE, ITAE, ITSE of the distance error
 d(t) (``evaluation.indices``) are computed; the tables give the paper's figure beside ours
 (mean and 95 % bootstrap CI over seeds for the learned agents). A target counts as reached
-only without a collision; the indices of a run that did not reach its target are left out
-(its d(t) never closed), and the report lists every such run.
+when the robot gets there before any collision (in a three-target tour, the legs finished
+before a collision count); the indices of a run that did not reach its target are left
+out (its d(t) never closed), and the report lists every such run.
 
 Training budget. The paper's text gives none; its authors' public scripts train for
 800,000 steps with one gradient step per step, networks 512 units wide. On the 2-core
@@ -300,11 +301,10 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
-def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]] | None:
-    """Per-target indices of one recorded run (``trace`` output of one run), or None when
-    it collided; targets it did not reach are absent from the list."""
-    if bool(tr["collision"]):
-        return None
+def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]]:
+    """Per-target indices of one recorded run (``trace`` output of one run): the targets it
+    reached, in order. A run that ended early (collision or time limit) keeps the legs it
+    finished before that; the leg it was on is left out."""
     ind = episode_indices(
         float(tr["start_distance"]),
         tr["distance"],
@@ -314,8 +314,9 @@ def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]] 
         dt,
     )
     per = ind["per_target"]
-    # The last segment is a reached target only if the whole task succeeded.
-    return per if bool(tr["success"]) else per[:-1]
+    # The last segment is a reached target only if the whole task succeeded (a collision
+    # on the step that reaches a target counts as the collision: no success).
+    return per if bool(tr["success"]) and not bool(tr["collision"]) else per[:-1]
 
 
 def _nanmean(values: list[float]) -> float:
@@ -330,7 +331,7 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
     for j, b in enumerate(bearings):
         tr = {k: v[j] for k, v in traces.items()}
         per = run_indices(tr, dt)
-        ok = per is not None and len(per) == 1
+        ok = len(per) == 1
         for k in INDEX_KEYS:
             value = per[0][k] if ok else float("nan")
             rows.append({**base, "metric": f"{k}@{b:g}", "value": value})
@@ -348,7 +349,7 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
 def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
     """Rows of one seed's TP1-TP3 tour and whether it missed."""
     base = {"table": "three-targets", "env": arena, "agent": method, "seed": seed}
-    per = run_indices(tr, dt) or []
+    per = run_indices(tr, dt)
     rows = []
     for i in range(3):
         value = per[i]["time"] if i < len(per) else float("nan")
@@ -706,7 +707,7 @@ DEFINITIONS = """\
 Definitions (REFERENCE.md section 3; evaluation/indices.py). Every test run starts at the
 centre of the arena, heading 0, and may take up to 100 s (2,000 steps of 50 ms). The error
 is the distance d(t) (m) from the robot's centre to its current target, sampled every 50 ms;
-a target is reached when d < 0.05 m without a collision. Time = seconds from the start (or
+a target is reached when d < 0.05 m before any collision. Time = seconds from the start (or
 from reaching the previous target) to reaching it. IAE = int |d| dt (m s), ISE = int d^2 dt
 (m^2 s), ITAE = int t |d| dt (m s^2), ITSE = int t d^2 dt (m^2 s^2), trapezoid rule, t
 restarting at 0 for each target.
