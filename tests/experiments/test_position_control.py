@@ -249,3 +249,32 @@ def test_a_tour_that_collides_keeps_the_legs_it_finished():
     # A one-target run that collides reaches nothing.
     one = {**tr, "target_index": np.zeros(5, int)}
     assert pc.run_indices(one, 0.05) == []
+
+
+def test_paired_time_compares_on_the_targets_each_seed_reached():
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    rows = []
+    # DQN seed 0 reaches only the first two test targets (10 s, 20 s), seed 1 every one
+    # (30 s); IPC takes 12 s, 18 s and 40 s on the rest; Villela 50 s everywhere.
+    for j, b in enumerate(TEST_BEARINGS_DEG):
+        for agent, seed, v in (
+            ("dqn", 0, (10.0, 20.0)[j] if j < 2 else float("nan")),
+            ("dqn", 1, 30.0),
+            ("ipc", 0, (12.0, 18.0)[j] if j < 2 else 40.0),
+            ("villela", 0, 50.0),
+        ):
+            rows.append(
+                {
+                    "table": "one-target",
+                    "env": "free",
+                    "agent": agent,
+                    "metric": f"time@{b:g}",
+                    "seed": seed,
+                    "value": v,
+                }
+            )
+    text = pc._paired_time(pc.report.group(rows), "free")
+    # DQN: mean(15, 30) = 22.5; IPC on the same targets: mean(15, (12 + 18 + 6 * 40) / 8).
+    ipc = np.mean([15.0, (12 + 18 + 6 * 40) / 8])
+    assert f"DQN 22.50 s vs Villela 50.00 s, IPC {ipc:.2f} s" in text

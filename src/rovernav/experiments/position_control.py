@@ -629,12 +629,48 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
             key, what = ("reached", "targets") if task == "one-target" else ("success", "tours")
             cover = ", ".join(f"{LABEL[m]} {100 * mean(m, key):.0f} % of {what}" for m in LEARNED)
             where = "free arena" if arena == "free" else "obstacle arena"
-            lines.append(
+            line = (
                 f"- {task}, {where}: DDPG / DQN / best classical: {'; '.join(parts)}. "
                 f"Holds on {held} of {len(metrics)} "
                 f"(learned means over what they reached: {cover})."
             )
+            if task == "one-target":
+                line += " " + _paired_time(g, arena)
+            lines.append(line)
     return lines
+
+
+def _paired_time(g, arena: str) -> str:
+    """Mean time of each learned agent beside each classical controller's on the same
+    targets: for every seed, the single-target runs that seed reached, averaged over seeds
+    (a learned agent that reaches only the easy targets looks fast on its own mean)."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    parts = []
+    for m in LEARNED:
+        per_target = [g.get(("one-target", arena, m, f"time@{b:g}"), []) for b in TEST_BEARINGS_DEG]
+        if not per_target[0]:
+            continue
+        t = np.asarray(per_target, np.float64)  # (target, seed)
+        reached = np.isfinite(t)
+        seeds = reached.any(axis=0)
+        if not seeds.any():
+            continue
+        own = float(np.mean([t[reached[:, s], s].mean() for s in np.flatnonzero(seeds)]))
+        others = []
+        for c in CLASSICAL[arena]:
+            tc = np.asarray(
+                [
+                    g.get(("one-target", arena, c, f"time@{b:g}"), [np.nan])[0]
+                    for b in TEST_BEARINGS_DEG
+                ]
+            )
+            same = np.mean([np.nanmean(tc[reached[:, s]]) for s in np.flatnonzero(seeds)])
+            others.append(f"{LABEL[c]} {same:.2f} s")
+        parts.append(f"{LABEL[m]} {own:.2f} s vs {', '.join(others)}")
+    if not parts:
+        return ""
+    return "Time on the same targets (each seed's reached ones): " + "; ".join(parts) + "."
 
 
 def _nan_high(x: float) -> float:
