@@ -82,6 +82,9 @@ def test_study_writes_every_table_and_figure(study):
             assert _value(rows, "one-target", arena, method, "reached") == 1.0
             assert _value(rows, "three-targets", arena, method, "success") == 1.0
             assert f"- {pc.LABEL[method]}, {arena}: yes" in text
+            # Without walls too (they never needed them), and the report says so.
+            assert _value(rows, pc.NO_WALLS, arena, method, "success") == 1.0
+            assert f"- {pc.LABEL[method]}, {arena}: 1/1 tours done without walls (1/1" in text
     assert all(x["method"] in pc.LEARNED for x in result["misses"])
 
 

@@ -41,8 +41,12 @@ al.'s 1e-4 (actor) and 1e-3 (critic); DQN 1e-4 with double-DQN targets and a har
 copy every 1,000 updates, because at 16 updates per vector step the authors' copy every
 100 updates (with lr 1.5e-4 or 5e-4) made the Q-values diverge (loss 1e3-1e5, measured).
 Discount, batch, OU noise, epsilon (1 -> 0.1 over the first 75 % of the run) and warm-up
-stay the authors'; the replay holds the whole run. The agents' own defaults
-(``rovernav train``) stay the authors' full settings. ``--quick`` runs 2 seeds for 16,000
+stay the authors'; the replay holds the whole run. In the full study 2 of 10 DDPG seeds
+in the free arena (seeds 1 and 6) ended with an actor saturated to v = 0, w = -w_max for
+every input; a penalty on the actor's pre-squash outputs (0.01 or 0.001 x mean z^2, 10
+seeds, 200,000 steps) left 6 and 2 of 10 seeds failing, so the study runs without it.
+The agents' own defaults (``rovernav train``) stay the authors' full settings.
+``--quick`` runs 2 seeds for 16,000
 steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
 short for the learned agents to learn; its learned rows say nothing about DQN or DDPG.
 """
@@ -453,9 +457,50 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
                             tours[arena][method] = {"path": path, "d": dist}
                     rows += r
                     misses += m
+        rows += bare_tour_rows(policy, pparams, labels, continuous, source == "classical")
         walls[f"test runs: {source}"] = time.perf_counter() - t0
         log(f"  tested  {source} ({walls[f'test runs: {source}']:.0f} s)")
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
+
+
+#: Table of the diagnostic tour without walls (``bare_tour_rows``).
+NO_WALLS = "three-targets-no-walls"
+
+
+def bare_tour_rows(policy, pparams, labels, continuous: bool, classical: bool) -> list:
+    """Diagnostic: the TP1-TP3 tour with the four arena walls taken out (the robot still
+    fails on leaving the +-1.1 m square). Next to TP1 the IR ring reads the wall 0.25 m
+    away, which training from the centre rarely shows a learned agent; this tells whether
+    that wall explains a failed tour. One ``success`` row per method and seed."""
+    from rovernav.envs.position.layout import wall_segments
+
+    env, params, scenes = eval_env(continuous, 3)
+    n_walls = len(wall_segments(1.0))  # layout_scene puts the walls first
+    bare = scenes.replace(segment_mask=scenes.segment_mask.at[:, :n_walls].set(False))
+    res = run_tests(env, params, bare, policy, pparams, 1)
+    rows = []
+    for ai, arena in enumerate(ARENAS):
+        for pi, method in enumerate(labels[arena]):
+            done = bool(res["success"][ai, pi, 0]) and not bool(res["collision"][ai, pi, 0])
+            seed = 0 if classical else pi
+            base = {"table": NO_WALLS, "env": arena, "agent": method, "seed": seed}
+            rows.append({**base, "metric": "success", "value": float(done)})
+    return rows
+
+
+def bare_tour_lines(rows: list[dict[str, Any]]) -> list[str]:
+    g = report.group(rows)
+    lines = []
+    for arena in ARENAS:
+        for m in METHODS[arena]:
+            with_walls = g.get(("three-targets", arena, m, "success"), [])
+            without = g.get((NO_WALLS, arena, m, "success"), [])
+            if without:
+                lines.append(
+                    f"- {LABEL[m]}, {arena}: {int(sum(without))}/{len(without)} tours done "
+                    f"without walls ({int(sum(with_walls))}/{len(with_walls)} with them)"
+                )
+    return lines
 
 
 # -- training rows, tables, figures, report ---------------------------------------------------
@@ -819,6 +864,14 @@ def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str
     parts += ordering_lines(rows) + [""]
     parts += ["## Every test target reached without collision?", ""]
     parts += reach_lines(rows, misses) + [""]
+    parts += [
+        "## Diagnostic: TP1-TP3 with the arena walls taken out",
+        "",
+        "The same tour with the four walls removed (leaving the +-1.1 m square still fails): "
+        "next to TP1 the IR ring reads the wall, which training from the centre rarely shows.",
+        "",
+    ]
+    parts += bare_tour_lines(rows) + [""]
     if misses:
         parts += ["Runs that missed:", "", report.markdown_table(*miss_table(misses)), ""]
     g = report.group(rows)
