@@ -114,6 +114,9 @@ def test_config_is_checked_by_name():
 def test_ddpg_learns_to_reach_targets_without_obstacles():
     # A short version of the task: targets 0.3 m away (6 s at full speed), 15 s limit and
     # the Markov timeout (no -100 at the limit), small networks, faster learning rates.
+    # Actor lr 3e-4: with 1e-3, 3 of 6 seeds ended with a saturated actor on one of our
+    # machines (floating-point results differ between CPUs); 3e-4 reached 100 % on 10 of
+    # 10 seeds there.
     params = ENV.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
     cfg = DDPGConfig(
         total_steps=48_000,
@@ -123,7 +126,7 @@ def test_ddpg_learns_to_reach_targets_without_obstacles():
         batch_size=128,
         actor_hidden=(64, 64),
         critic_hidden=(64, 64),
-        actor_lr=1e-3,
+        actor_lr=3e-4,
         critic_lr=1e-3,
         tau=0.005,
         learning_starts=2_000,
