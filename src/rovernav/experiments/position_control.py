@@ -305,6 +305,12 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
+def task_done(tr: dict[str, np.ndarray]) -> bool:
+    """The run reached its last target with no collision (a collision on the step that
+    reaches a target counts as the collision)."""
+    return bool(tr["success"]) and not bool(tr["collision"])
+
+
 def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]]:
     """Per-target indices of one recorded run (``trace`` output of one run): the targets it
     reached, in order. A run that ended early (collision or time limit) keeps the legs it
@@ -318,13 +324,14 @@ def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]]:
         dt,
     )
     per = ind["per_target"]
-    # The last segment is a reached target only if the whole task succeeded (a collision
-    # on the step that reaches a target counts as the collision: no success).
-    return per if bool(tr["success"]) and not bool(tr["collision"]) else per[:-1]
+    # The last segment is a reached target only if the whole task was done.
+    return per if task_done(tr) else per[:-1]
 
 
-def _nanmean(values: list[float]) -> float:
+def _finite_mean(values) -> float:
+    """Mean of the finite values (NaN marks a target or seed that reached nothing)."""
     v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
     return float(v.mean()) if v.size else float("nan")
 
 
@@ -345,7 +352,7 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
         else:
             misses.append(_miss(arena, method, seed, "one-target", f"target at {b:g} deg", tr))
     for k in INDEX_KEYS:
-        rows.append({**base, "metric": k, "value": _nanmean([r[k] for r in reached])})
+        rows.append({**base, "metric": k, "value": _finite_mean([r[k] for r in reached])})
     rows.append({**base, "metric": "reached", "value": len(reached) / len(bearings)})
     return rows, misses
 
@@ -359,8 +366,8 @@ def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
         value = per[i]["time"] if i < len(per) else float("nan")
         rows.append({**base, "metric": f"time_tp{i + 1}", "value": value})
     for k in INDEX_KEYS:
-        rows.append({**base, "metric": k, "value": _nanmean([r[k] for r in per])})
-    success = bool(tr["success"]) and not bool(tr["collision"])
+        rows.append({**base, "metric": k, "value": _finite_mean([r[k] for r in per])})
+    success = task_done(tr)
     total = dict.fromkeys(INDEX_KEYS, float("nan"))
     if success:
         args = (tr["distance"], tr["target_index"], tr["next_distance"], tr["alive"], dt)
@@ -481,7 +488,7 @@ def bare_tour_rows(policy, pparams, labels, continuous: bool, classical: bool) -
     rows = []
     for ai, arena in enumerate(ARENAS):
         for pi, method in enumerate(labels[arena]):
-            done = bool(res["success"][ai, pi, 0]) and not bool(res["collision"][ai, pi, 0])
+            done = task_done({k: res[k][ai, pi, 0] for k in ("success", "collision")})
             seed = 0 if classical else pi
             base = {"table": NO_WALLS, "env": arena, "agent": method, "seed": seed}
             rows.append({**base, "metric": "success", "value": float(done)})
@@ -655,16 +662,16 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
     lines = []
     for task in TASKS:
         for arena in ARENAS:
-
-            def mean(m, k, task=task, arena=arena):
-                v = np.asarray(g.get((task, arena, m, k), []), np.float64)
-                v = v[np.isfinite(v)]
-                return float(v.mean()) if v.size else float("nan")
+            means = {
+                (m, k): _finite_mean(g.get((task, arena, m, k), []))
+                for m in METHODS[arena]
+                for k in (*metrics, "reached", "success")
+            }
 
             parts, held = [], 0
             for k in metrics:
-                best = min(CLASSICAL[arena], key=lambda m, k=k: _nan_high(mean(m, k)))
-                d, q, c = mean("ddpg", k), mean("dqn", k), mean(best, k)
+                best = min(CLASSICAL[arena], key=lambda m, k=k: _nan_high(means[m, k]))
+                d, q, c = means["ddpg", k], means["dqn", k], means[best, k]
                 ok = bool(d <= q < c)  # False when any is NaN
                 held += ok
                 parts.append(
@@ -672,7 +679,7 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                     f"({LABEL[best]}) {'holds' if ok else 'does not hold'}"
                 )
             key, what = ("reached", "targets") if task == "one-target" else ("success", "tours")
-            cover = ", ".join(f"{LABEL[m]} {100 * mean(m, key):.0f} % of {what}" for m in LEARNED)
+            cover = ", ".join(f"{LABEL[m]} {100 * means[m, key]:.0f} % of {what}" for m in LEARNED)
             where = "free arena" if arena == "free" else "obstacle arena"
             line = (
                 f"- {task}, {where}: DDPG / DQN / best classical: {'; '.join(parts)}. "
@@ -822,11 +829,11 @@ def budget_line(quick: bool) -> str:
 
     b = QUICK if quick else FULL
     dqn, ddpg = b["dqn"], b["ddpg"]
-    n_envs = get_agent(LEARNED["dqn"]).base_config.num_envs
-    updates = dqn["total_steps"] * dqn["gradient_steps"] // n_envs
+    base = get_agent(LEARNED["dqn"]).base_config
+    updates = dqn["total_steps"] * dqn["gradient_steps"] // base.num_envs
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, "
-        f"{updates:,} gradient steps (batch 32); networks DQN "
+        f"{updates:,} gradient steps (batch {base.batch_size}); networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))} (the authors': 512 wide, 800,000 steps "
         "and updates; why the study differs: experiments/position_control.py)."
