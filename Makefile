@@ -28,4 +28,4 @@ bench: $(VENV)/.bench
 	$(BIN)/python benchmarks/dqn_training_speed.py
 
 clean:
-	rm -rf $(VENV) demo_out
+	rm -rf $(VENV) demo_out .jax_cache

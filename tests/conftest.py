@@ -1,12 +1,21 @@
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 # Tests run on the CPU with a small, deterministic footprint.
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+# JAX's persistent compilation cache: the CLI tests' subprocesses and the xdist workers
+# compile the same training and evaluation programs again and again, and compiling is most
+# of the suite's time (the position-control study fixture: 70 s cold, 26 s warm, measured).
+# Set before anything imports jax; subprocesses inherit it. `make clean` removes it.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR",
+    str(Path(__file__).resolve().parent.parent / ".jax_cache"),
+)
 
 
 @pytest.fixture(scope="session")
