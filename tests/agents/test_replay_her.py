@@ -130,3 +130,19 @@ def test_shaping_is_potential_difference():
     no = {"achieved_goal": jnp.array([[1.0, 0.0]]), "desired_goal": jnp.array([[3.0, 1.0]])}
     # phi(s) = -4, phi(s') = -3: 0.5 * -3 - (-4) = 2.5
     np.testing.assert_allclose(agent.shaping(o, no), [2.5])
+
+
+def test_take_is_two_index_gather():
+    # replay.take is d[rows, cols] written as one gather on the flattened leading axes.
+    d = np.arange(5 * 3 * 2, dtype=np.float32).reshape(5, 3, 2)
+    rows = np.array([[0, 4, 2], [3, 3, 1]])
+    cols = np.array([[2], [0]])
+    got = np.asarray(replay.take(jnp.asarray(d), jnp.asarray(rows), jnp.asarray(cols)))
+    assert got.shape == (2, 3, 2)
+    for i in range(2):
+        for j in range(3):
+            assert got[i, j].tolist() == d[rows[i, j], cols[i, 0]].tolist()
+    assert np.asarray(replay.take(jnp.asarray(d), jnp.int32(4), jnp.int32(1))).tolist() == [
+        26.0,
+        27.0,
+    ]  # row 4, column 1: (4 * 3 + 1) * 2

@@ -528,13 +528,13 @@ class HDQN:
         j = jnp.arange(HI_HORIZON)
         look = (rows[:, None] + j[None, :]) % cap
         valid = rel[:, None] + j[None, :] < buf.size[cols][:, None]
-        done = buf.data["done"][look, cols[:, None]] & valid
+        done = replay.take(buf.data["done"], look, cols[:, None]) & valid
         last_valid = jnp.minimum(buf.size[cols] - 1 - rel, HI_HORIZON - 1)
         first_done = jnp.where(done.any(1), jnp.argmax(done, 1), last_valid)
         end = jnp.minimum(first_done, last_valid)
         off = jnp.floor(jax.random.uniform(key, rows.shape) * (end + 1)).astype(jnp.int32)
         ach = buf.data["next_obs"]["achieved_goal"]
-        return ach[(rows + off) % cap, cols]
+        return replay.take(ach, (rows + off) % cap, cols)
 
     def relabel_hi(self, b, cell, relabel):
         """The option transitions ``b`` with the goal set replaced by ``cell`` where
@@ -585,7 +585,7 @@ class HDQN:
         cfg = self.cfg
         k_idx, k_fut, k_mask = jax.random.split(key, 3)
         rows, cols = self.hi_sample(buf, k_idx)
-        b = jax.tree.map(lambda d: d[rows, cols], buf.data)
+        b = jax.tree.map(lambda d: replay.take(d, rows, cols), buf.data)
         obs, nobs, ret, term, action = (
             b["obs"],
             b["next_obs"],

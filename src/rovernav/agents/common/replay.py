@@ -57,8 +57,22 @@ def sample_indices(buf: ReplayState, key: jax.Array, batch: int) -> tuple[jax.Ar
     return rows, cols
 
 
+def take(d: jax.Array, rows: jax.Array, cols: jax.Array) -> jax.Array:
+    """``d[rows, cols]`` for a ``(capacity_t, num_envs, ...)`` array, as one gather on the
+    flattened leading axes (``rows``/``cols`` in range, any broadcastable shapes).
+
+    Why not ``d[rows, cols]``: inside a training loop that also writes the buffer, XLA on the
+    CPU copies the whole buffer every step for the two-index gather and not for this one.
+    Measured (``benchmarks/ddpg_training_speed.py``'s setting: one seed, replay 100,000, batch
+    64): DDPG 729 env steps/s with ``d[rows, cols]``, 2,619 with this.
+    """
+    n = d.shape[1]
+    flat = d.reshape(d.shape[0] * n, *d.shape[2:])
+    return jnp.take(flat, rows * n + cols, axis=0, mode="clip")
+
+
 def gather(buf: ReplayState, rows: jax.Array, cols: jax.Array) -> Any:
-    return jax.tree.map(lambda d: d[rows, cols], buf.data)
+    return jax.tree.map(lambda d: take(d, rows, cols), buf.data)
 
 
 def future_offsets(
@@ -76,7 +90,7 @@ def future_offsets(
     j = jnp.arange(horizon)
     look_rows = (rows[:, None] + j[None, :]) % cap  # (B, horizon)
     valid = rel[:, None] + j[None, :] < buf.size
-    done = buf.data["done"][look_rows, cols[:, None]] & valid
+    done = take(buf.data["done"], look_rows, cols[:, None]) & valid
     # First done at or after the sample; else the last valid row.
     last_valid = jnp.minimum(buf.size - 1 - rel, horizon - 1)
     first_done = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), last_valid)
@@ -104,6 +118,6 @@ def her_goals(
     cap, _ = _dims(buf)
     off = future_offsets(buf, k_off, rows, cols, horizon)
     ach = buf.data[achieved_key[0]][achieved_key[1]]
-    goals = ach[(rows + off) % cap, cols]
+    goals = take(ach, (rows + off) % cap, cols)
     relabel = jax.random.uniform(k_mask, rows.shape) < future_p
     return goals, relabel
