@@ -16,8 +16,8 @@ os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR",
     str(Path(__file__).resolve().parent.parent / ".jax_cache"),
 )
-# Least recently used entries go beyond 512 MiB (a whole suite writes ~20 MiB).
-os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(512 * 2**20))
+# No size cap: JAX's capped (LRU) cache warns on entries an uncapped run wrote, and a whole
+# suite writes ~20 MiB; `make clean` empties it.
 
 
 @pytest.fixture(scope="session")
