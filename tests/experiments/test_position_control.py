@@ -55,6 +55,11 @@ def _value(rows, table, env, agent, metric, seed="0"):
     return float(hits[0]["value"]) if hits[0]["value"] else math.nan
 
 
+def _row(*values):
+    """A results row from (table, env, agent, metric, seed, value)."""
+    return dict(zip(RESULT_FIELDS, values, strict=True))
+
+
 def test_study_writes_every_table_and_figure(study):
     out, result, header, rows = study
     assert header == RESULT_FIELDS == ["table", "env", "agent", "metric", "seed", "value"]
@@ -183,16 +188,7 @@ def test_ordering_lines_check_the_papers_ordering_per_metric():
 
     def add(agent, value, seed=0, task="one-target", arena="free", metrics=None):
         for k in metrics or ("time", "ise", "iae", "itse", "itae"):
-            rows.append(
-                {
-                    "table": task,
-                    "env": arena,
-                    "agent": agent,
-                    "metric": k,
-                    "seed": seed,
-                    "value": value,
-                }
-            )
+            rows.append(_row(task, arena, agent, k, seed, value))
 
     # One target, free arena: DDPG 1 <= DQN mean(2, 4) = 3 < min(IPC 5, Villela 6) holds on
     # every metric, except ISE where Villela (2.5) beats DQN.
@@ -204,16 +200,7 @@ def test_ordering_lines_check_the_papers_ordering_per_metric():
     add("villela", 6.0, metrics=("time", "iae", "itse", "itae"))
     add("villela", 2.5, metrics=("ise",))
     for m, v in (("ddpg", 1.0), ("dqn", 0.5)):
-        rows.append(
-            {
-                "table": "one-target",
-                "env": "free",
-                "agent": m,
-                "metric": "reached",
-                "seed": 0,
-                "value": v,
-            }
-        )
+        rows.append(_row("one-target", "free", m, "reached", 0, v))
     lines = pc.ordering_lines(rows)
     first = next(x for x in lines if x.startswith("- one-target, free arena"))
     assert "time 1.00 / 3.00 / 5.00 (IPC) holds" in first
@@ -267,16 +254,7 @@ def test_paired_time_compares_on_the_targets_each_seed_reached():
             ("ipc", 0, (12.0, 18.0)[j] if j < 2 else 40.0),
             ("villela", 0, 50.0),
         ):
-            rows.append(
-                {
-                    "table": "one-target",
-                    "env": "free",
-                    "agent": agent,
-                    "metric": f"time@{b:g}",
-                    "seed": seed,
-                    "value": v,
-                }
-            )
+            rows.append(_row("one-target", "free", agent, f"time@{b:g}", seed, v))
     text = pc._paired_time(pc.report.group(rows), "free")
     # DQN: mean(15, 30) = 22.5; IPC on the same targets: mean(15, (12 + 18 + 6 * 40) / 8).
     ipc = np.mean([15.0, (12 + 18 + 6 * 40) / 8])

@@ -446,7 +446,19 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
             env, params, scenes = eval_env(continuous, n_targets)
             dt = float(params.dt)
             n_runs = len(TEST_BEARINGS_DEG) if task == "one-target" else 1
-            res = run_tests(env, params, scenes, policy, pparams, n_runs)
+            pp = pparams
+            if task == "three-targets":
+                # The diagnostic tour without walls rides in the same compiled program: two
+                # more entries on the arena axis, the same policy params for them.
+                scenes = jax.tree.map(
+                    lambda a, b: jnp.concatenate([a, b]), scenes, without_walls(scenes)
+                )
+                pp = jax.tree.map(lambda a: jnp.concatenate([a, a]), pparams)
+            res = run_tests(env, params, scenes, policy, pp, n_runs)
+            if task == "three-targets":
+                n_arenas = len(ARENAS)
+                rows += bare_tour_rows({k: v[n_arenas:] for k, v in res.items()}, labels)
+                res = {k: v[:n_arenas] for k, v in res.items()}
             for ai, arena in enumerate(ARENAS):
                 for pi, method in enumerate(labels[arena]):
                     seed = pi if source != "classical" else 0
@@ -464,7 +476,6 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
                             tours[arena][method] = {"path": path, "d": dist}
                     rows += r
                     misses += m
-        rows += bare_tour_rows(policy, pparams, labels, continuous, source == "classical")
         walls[f"test runs: {source}"] = time.perf_counter() - t0
         log(f"  tested  {source} ({walls[f'test runs: {source}']:.0f} s)")
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
@@ -474,22 +485,25 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
 NO_WALLS = "three-targets-no-walls"
 
 
-def bare_tour_rows(policy, pparams, labels, continuous: bool, classical: bool) -> list:
-    """Diagnostic: the TP1-TP3 tour with the four arena walls taken out (the robot still
-    fails on leaving the +-1.1 m square). Next to TP1 the IR ring reads the wall 0.25 m
-    away, which training from the centre rarely shows a learned agent; this tells whether
-    that wall explains a failed tour. One ``success`` row per method and seed."""
+def without_walls(scenes):
+    """The test scenes (leading axis: arena) with the four arena walls masked out; the robot
+    still fails on leaving the +-1.1 m square."""
     from rovernav.envs.position.layout import wall_segments
 
-    env, params, scenes = eval_env(continuous, 3)
     n_walls = len(wall_segments(1.0))  # layout_scene puts the walls first
-    bare = scenes.replace(segment_mask=scenes.segment_mask.at[:, :n_walls].set(False))
-    res = run_tests(env, params, bare, policy, pparams, 1)
+    return scenes.replace(segment_mask=scenes.segment_mask.at[:, :n_walls].set(False))
+
+
+def bare_tour_rows(res: dict[str, np.ndarray], labels: dict[str, list[str]]) -> list:
+    """Diagnostic: rows of the TP1-TP3 tour run on ``without_walls`` scenes (``res``: test
+    runs with leading axes (arena, P, run)). Next to TP1 the IR ring reads the wall 0.25 m
+    away, which training from the centre rarely shows a learned agent; this tells whether
+    that wall explains a failed tour. One ``success`` row per method and seed."""
     rows = []
     for ai, arena in enumerate(ARENAS):
         for pi, method in enumerate(labels[arena]):
             done = task_done({k: res[k][ai, pi, 0] for k in ("success", "collision")})
-            seed = 0 if classical else pi
+            seed = 0 if method in CLASSICAL[arena] else pi
             base = {"table": NO_WALLS, "env": arena, "agent": method, "seed": seed}
             rows.append({**base, "metric": "success", "value": float(done)})
     return rows
