@@ -62,6 +62,7 @@ from flax import struct
 
 from rovernav.agents.common import replay
 from rovernav.agents.common.config import ConfigError, check_ranges
+from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -285,9 +286,8 @@ class DDPG:
         self.critic = Critic(
             tuple(config.critic_hidden), config.critic_action_layer, config.final_init
         )
-        clip = optax.clip_by_global_norm(config.max_grad_norm)
-        self.actor_tx = optax.chain(clip, optax.adam(config.actor_lr))
-        self.critic_tx = optax.chain(clip, optax.adam(config.critic_lr))
+        self.actor_tx = clipped_adam(config.actor_lr, config.max_grad_norm)
+        self.critic_tx = clipped_adam(config.critic_lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)

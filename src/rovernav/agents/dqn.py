@@ -29,7 +29,7 @@ from flax import struct
 
 from rovernav.agents.common import replay
 from rovernav.agents.common.config import ConfigError, check_ranges
-from rovernav.agents.common.networks import MLP
+from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -152,9 +152,7 @@ class DQN:
             raise ConfigError(f"variant {config.variant!r} needs a goal-conditioned env")
         self.n_actions = env.action_space(env_params).n
         self.net = MLP(tuple(config.hidden), self.n_actions)
-        self.tx = optax.chain(
-            optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.lr)
-        )
+        self.tx = clipped_adam(config.lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)
         self.horizon = env.max_episode_steps(env_params)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)

@@ -51,7 +51,7 @@ from flax import struct
 
 from rovernav.agents.common import replay
 from rovernav.agents.common.config import ConfigError, check_ranges
-from rovernav.agents.common.networks import MLP
+from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 #: Options of the high level that ``future`` relabelling looks ahead over.
@@ -251,9 +251,7 @@ class HDQN:
         self.n_lo = env.action_space(env_params).n
         self.lo_net = MLP(tuple(config.hidden), self.n_lo)
         self.hi_net = MLP(tuple(config.hi_hidden), self.n_hi)
-        self.tx = optax.chain(
-            optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.lr)
-        )
+        self.tx = clipped_adam(config.lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)
         self.goal_steps = config.option_steps or (env.height + env.width)
         self.lo_horizon = max(self.goal_steps, config.waypoint_steps)
