@@ -26,6 +26,7 @@ import time
 import jax
 from bench_report import report
 
+from rovernav.agents.common.driver import over_seeds
 from rovernav.agents.ddpg import DDPGConfig, make_train
 from rovernav.envs.position import PositionEnv
 
@@ -55,8 +56,9 @@ def rovernav_steps_per_s(steps: int, seeds: int, hidden, batch: int) -> float:
         total_steps=steps * 10,
     )
     agent = make_train(cfg, env, env.default_params)
-    init = jax.jit(jax.vmap(agent.init))
-    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    # As the driver runs seeds: vmapped, and split over one CPU device per core.
+    init = over_seeds(agent.init, seeds)
+    chunk = over_seeds(agent.train_chunk, seeds)
     ts = init(jax.random.split(jax.random.PRNGKey(0), seeds))
     ts, m = chunk(ts)  # compile, and pass learning_starts
     jax.block_until_ready(m)

@@ -20,6 +20,7 @@ import time
 import jax
 from bench_report import report
 
+from rovernav.agents.common.driver import over_seeds
 from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.envs.mars import MarsEnv
 
@@ -42,8 +43,9 @@ def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
         total_steps=steps * 10,
     )
     agent = make_train(cfg, env, p)
-    init = jax.jit(jax.vmap(agent.init))
-    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    # As the driver runs seeds: vmapped, and split over one CPU device per core.
+    init = over_seeds(agent.init, seeds)
+    chunk = over_seeds(agent.train_chunk, seeds)
     ts = init(jax.random.split(jax.random.PRNGKey(0), seeds))
     ts, m = chunk(ts)  # compile, and pass learning_starts
     jax.block_until_ready(m)

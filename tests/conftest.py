@@ -18,6 +18,9 @@ os.environ.setdefault(
 )
 # No size cap: JAX's capped (LRU) cache warns on entries an uncapped run wrote, and a whole
 # suite writes ~20 MiB; `make clean` empties it.
+# Two CPU devices whatever the machine, so that every test that trains several seeds goes
+# through the driver's seed sharding (rovernav._devices) as a user's run on two cores does.
+os.environ.setdefault("ROVERNAV_CPU_DEVICES", "2")
 
 
 @pytest.fixture(scope="session")
@@ -37,21 +40,13 @@ def cli():
     return run
 
 
-def _cgroup_cpus() -> int | None:
-    """CPUs a cgroup v2 quota allows (``cpu.max``), or None where there is no quota."""
-    try:
-        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()[:2]
-    except (OSError, ValueError):
-        return None
-    return None if quota == "max" else max(1, int(int(quota) // int(period)))
-
-
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: one worker per CPU this process may use (affinity and cgroup quota, not
     the host's count, which a container can hide), at most one per 3 GiB of memory, 8 at
     most (a file is the unit of work; more workers than that wait on the slowest files)."""
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    cpus = min(cpus or 1, _cgroup_cpus() or cpus or 1)
+    from rovernav._devices import usable_cpus
+
+    cpus = usable_cpus()
     try:
         mem_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     except (ValueError, OSError, AttributeError):

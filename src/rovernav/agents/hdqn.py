@@ -111,7 +111,6 @@ class HDQNConfig:
     retry_failed: bool = False
     """Let the high level pick again the node whose option just ran out of steps (off: that
     node is masked for one choice, so a low level stuck in a loop is sent elsewhere)."""
-    """Offer the lattice nodes as short-term goals (off: the task goals only)."""
     waypoint_spacing: int = 2
     """Offset (cells) of the lattice nodes; at most the window radius."""
     option_steps: int = 0

@@ -20,6 +20,7 @@ from typing import Any
 
 import jax
 import numpy as np
+from jax.sharding import Mesh, PartitionSpec
 
 from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
@@ -88,8 +89,40 @@ def build_env(env_id: str, env_params: dict[str, Any]):
     return env, params
 
 
+def seed_mesh(seeds: int, max_devices: int | None = None) -> Mesh | None:
+    """A one-axis mesh (``"seeds"``) over the most devices, at most ``max_devices``, whose
+    count divides ``seeds``; None where that is one device."""
+    devices = jax.devices()
+    limit = min(len(devices), seeds, max_devices or len(devices))
+    d = max(k for k in range(1, limit + 1) if seeds % k == 0)
+    return None if d == 1 else Mesh(np.array(devices[:d]), ("seeds",))
+
+
+def over_seeds(fn, seeds: int, max_devices: int | None = None):
+    """``fn`` vmapped over a leading seed axis of ``seeds`` and jitted. Where there are
+    several devices (one per CPU core by default, see ``rovernav._devices``), the seed axis
+    is split over as many as divide ``seeds`` (``seed_mesh``), each device running its
+    share on its own thread; every input and output leaf has the seed axis first.
+
+    Per seed the arithmetic is that of the plain ``jit(vmap(fn))`` up to float rounding:
+    XLA sums a batched matrix product in an order that depends on the batch size, as it
+    already does between ``--seeds 1`` and ``--seeds 2`` on one device. A run is
+    reproducible on the same machine; across machines with other core counts it is
+    reproducible in distribution, not bit for bit."""
+    vfn = jax.vmap(fn)
+    mesh = seed_mesh(seeds, max_devices)
+    if mesh is None:
+        return jax.jit(vfn)
+    spec = PartitionSpec("seeds")
+    return jax.jit(jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
+
+
 class Run:
-    """A configured training run: env, agent and the jitted seed-vmapped functions."""
+    """A configured training run: env, agent and the jitted seed-vmapped functions.
+
+    ``max_devices`` caps how many devices the seeds are split over (None: all)."""
+
+    max_devices: int | None = None
 
     def __init__(self, rc: RunConfig):
         if rc.seeds < 1:
@@ -122,9 +155,12 @@ class Run:
             self._agent = self.spec.make_train(self.cfg, self.env, params)
         except ConfigError as e:
             raise UserError(str(e)) from None
-        self.init = jax.jit(jax.vmap(self._agent.init))
-        self.chunk = jax.jit(jax.vmap(self._agent.train_chunk))
+        self.init = self.over_seeds(self._agent.init)
+        self.chunk = self.over_seeds(self._agent.train_chunk)
         return self
+
+    def over_seeds(self, fn):
+        return over_seeds(fn, self.rc.seeds, self.max_devices)
 
     def _bank(self, size: int, params):
         """The training scene bank; cached per process, so the cells of a study that share
@@ -148,7 +184,7 @@ class Run:
         n = self.rc.eval_episodes if episodes is None else episodes
         policy = self.agent.policy()
         key = jax.random.PRNGKey(EVAL_KEY)
-        fn = jax.jit(jax.vmap(lambda p: rollout(self.env, self.eval_params, policy, p, key, n)))
+        fn = self.over_seeds(lambda p: rollout(self.env, self.eval_params, policy, p, key, n))
         res = jax.device_get(fn(state.params))
         out = []
         for s in range(self.rc.seeds):
