@@ -26,6 +26,9 @@ test: $(VENV)/.bench
 bench: $(VENV)/.bench
 	$(BIN)/python benchmarks/env_throughput.py
 	$(BIN)/python benchmarks/dqn_training_speed.py
+	$(BIN)/python benchmarks/dqn_update_ceiling.py
+	$(BIN)/python benchmarks/ddpg_training_speed.py
+	$(BIN)/python benchmarks/position_throughput.py
 
 clean:
 	rm -rf $(VENV) demo_out .jax_cache

@@ -7,18 +7,14 @@ from __future__ import annotations
 
 import jax
 import numpy as np
-import pytest
 
 import rovernav  # noqa: F401  (configures the CPU devices before JAX starts)
 from rovernav._devices import usable_cpus
 from rovernav.agents.common.driver import Run, RunConfig, over_seeds, seed_mesh
 
-pytestmark = pytest.mark.skipif(
-    len(jax.devices()) < 2, reason="JAX started with one device before rovernav was imported"
-)
-
 
 def test_two_cpu_devices_from_the_environment():
+    # Fails if something started JAX's backends before rovernav was imported.
     assert [d.platform for d in jax.devices()] == ["cpu", "cpu"]
     assert usable_cpus() >= 1
 
