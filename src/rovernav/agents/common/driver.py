@@ -415,7 +415,8 @@ def train(
                 curve = _append_curve(curve, m["curve"])
                 _save_curve(curve_path, curve)
             checkpoint.save(out / "checkpoint.npz", state, {"chunk": c, "wall_clock_s": wall})
-            sr = np.nanmean([r["success_rate"] for r in rows])
+            rates = [r["success_rate"] for r in rows if np.isfinite(r["success_rate"])]
+            sr = np.mean(rates) if rates else float("nan")  # nan: no episode ended
             bar.update(task, advance=1, info=f"train success {sr:.2f}")
     wall = elapsed0 + time.perf_counter() - t0
     if stop < n_chunks:
