@@ -27,7 +27,10 @@ from rovernav.envs.mars import MarsEnv
 HIDDEN = (128, 128)
 
 
-def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
+def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1):
+    """rovernav's side of the comparison: DQN on Mars 10x10, one env, ``gradient_steps``
+    per env step, batch 128, chunks of ``steps`` env steps (also used by
+    ``dqn_update_ceiling.py``)."""
     env = MarsEnv(10, 10)
     p = env.default_params
     p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
@@ -35,14 +38,18 @@ def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
         variant="dqn",
         num_envs=1,
         train_freq=1,
-        gradient_steps=1,
+        gradient_steps=gradient_steps,
         batch_size=128,
         hidden=hidden,
         learning_starts=1_000,
         chunk_steps=steps,
         total_steps=steps * 10,
     )
-    agent = make_train(cfg, env, p)
+    return make_train(cfg, env, p)
+
+
+def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
+    agent = bench_agent(steps, hidden)
     # As the driver runs seeds: vmapped, and split over one CPU device per core.
     init = over_seeds(agent.init, seeds)
     chunk = over_seeds(agent.train_chunk, seeds)

@@ -25,9 +25,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from rovernav.agents.dqn import DQNConfig, make_train
-from rovernav.envs.mars import MarsEnv
+from dqn_training_speed import bench_agent
 
 N = 128
 
@@ -74,25 +72,7 @@ def matmuls(reps: int) -> dict[str, float]:
 
 def dqn_parts(steps: int) -> dict[str, float]:
     """Microseconds per grad step, per update and per env step without updates."""
-    env = MarsEnv(10, 10)
-    p = env.default_params
-    p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
-
-    def agent(gradient_steps: int):
-        cfg = DQNConfig(
-            variant="dqn",
-            num_envs=1,
-            train_freq=1,
-            gradient_steps=gradient_steps,
-            batch_size=N,
-            hidden=(N, N),
-            learning_starts=1_000,
-            chunk_steps=steps,
-            total_steps=steps * 10,
-        )
-        return make_train(cfg, env, p)
-
-    ag = agent(1)
+    ag = bench_agent(steps, (N, N), gradient_steps=1)
     ts = jax.jit(ag.init)(jax.random.PRNGKey(0))
     ts, m = jax.jit(ag.train_chunk)(ts)  # fill the buffer
     jax.block_until_ready(m)
@@ -116,7 +96,7 @@ def dqn_parts(steps: int) -> dict[str, float]:
         "grad step": xla_scan_us(grad_body, jnp.float32(0), steps),
         "update": xla_scan_us(update_body, learner, steps),
     }
-    ag0 = agent(0)
+    ag0 = bench_agent(steps, (N, N), gradient_steps=0)
     init0, chunk0 = jax.jit(ag0.init), jax.jit(ag0.train_chunk)
     ts0, m = chunk0(init0(jax.random.PRNGKey(0)))
     jax.block_until_ready(m)
