@@ -42,11 +42,24 @@ def snapshot(folder: Path):
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "run"
     r = rovernav(
-        "train", ENV, "dqn-her", "--seeds", 2, "--out", out, "--episodes", 50, "--quiet", *TINY
+        # TINY split over two --set flags: a repeated flag adds to the first.
+        "train", ENV, "dqn-her", "--seeds", 2, "--out", out, "--episodes", 50, "--quiet",
+        *TINY[:3], "--set", *TINY[3:],
     )
     assert r.returncode == 0, r.stderr
     assert "greedy evaluation" in r.stdout
     return out
+
+
+def test_repeated_list_flags_are_merged():
+    from rovernav.cli import _merge_repeated
+
+    argv = ["train", "E", "A", "--set", "a=1", "--env-set", "x=1", "--seeds", "2"]
+    argv += ["--set", "b=2", "c=3", "--env-set=y=2"]
+    assert _merge_repeated(argv) == [
+        "train", "E", "A", "--set", "a=1", "b=2", "c=3", "--env-set", "x=1", "y=2", "--seeds", "2"
+    ]
+    assert _merge_repeated(["--set=a=1", "--set", "b=2"]) == ["--set", "a=1", "b=2"]
 
 
 def test_list_json():
@@ -72,6 +85,8 @@ def test_train_writes_the_run(run_dir):
     keys = {"success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes"}
     assert keys <= set(s["mean"]) and keys <= set(s["per_seed"][0])
     assert s["wall_clock_s"] > 0
+    cfg = json.loads((run_dir / "config.json").read_text())["agent_config"]
+    assert (cfg["total_steps"], cfg["hidden"], cfg["buffer_size"]) == (2000, [16], 2000)
     rows = (run_dir / "metrics.csv").read_text().splitlines()
     assert rows[0].startswith("chunk,env_steps,seed,episodes,success_rate")
     assert len(rows) == 1 + 2 * 2

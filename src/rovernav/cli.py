@@ -359,6 +359,39 @@ def _ray_flag(argv: list[str]) -> list[str]:
     return out
 
 
+#: Flags that take several values; repeating one adds to it instead of replacing it.
+LIST_FLAGS = ("--set", "--env-set")
+
+
+def _merge_repeated(argv: list[str]) -> list[str]:
+    """``--set a=1 --set b=2`` means ``--set a=1 b=2`` (argparse would keep only the last)."""
+    out: list[str] = []
+    where: dict[str, int] = {}  # flag -> index in ``out`` after its values so far
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        flag, eq, first = tok.partition("=")
+        if flag in LIST_FLAGS:
+            vals = [first] if eq else []
+            i += 1
+            while i < len(argv) and not argv[i].startswith("-"):
+                vals.append(argv[i])
+                i += 1
+            if flag in where:
+                at = where[flag]
+                out[at:at] = vals
+                where = {f: j + len(vals) if j >= at and f != flag else j for f, j in where.items()}
+                where[flag] = at + len(vals)
+            else:
+                out.append(flag)
+                out.extend(vals)
+                where[flag] = len(out)
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
 def _parse(argv):
     from tyro.extras import subcommand_cli_from_dict
 
@@ -399,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     try:
-        args = _parse(_ray_flag(argv))
+        args = _parse(_merge_repeated(_ray_flag(argv)))
         for cls, fn in COMMANDS.values():
             if isinstance(args, cls):
                 return fn(args)
