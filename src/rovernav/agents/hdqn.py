@@ -84,6 +84,19 @@ class HDQNConfig:
     """Final exploration rate (paper: 0)."""
     exploration_fraction: float = 0.5
     """Fraction of the run over which epsilon decays linearly."""
+    lo_exploration_fraction: float = 0.05
+    """Fraction of the run over which the low level's epsilon decays (``eps_start`` ->
+    ``eps_end``); the high level keeps ``exploration_fraction``.
+
+    Kulkarni et al. anneal the controller's exploration apart from the meta-controller's. A
+    random low-level action near an obstacle ends the episode in a collision, so with both
+    layers on the high level's schedule almost every early episode ended within a few steps
+    (99 % collisions in the first 60k steps) and the high level rarely saw a goal visited.
+    Measured on Mars 10x10 with 3 goals, 2 seeds, greedy success on 1,000 fresh scenes
+    (``rovernav train rovernav/Mars-10x10-MultiGoal-v0 AGENT --seeds 2 --set
+    lo_exploration_fraction=X``): GDH-DQN 87.7 % at 0.5, 91.2 % at 0.1, **91.7 % at 0.05**,
+    91.2 % at 0.02, 90.2 % at 0; H-DQN 11.9 % at 0.5, 29.2 % at 0.1, 85.3 % at 0.05, 89.4 %
+    at 0.02, 88.3 % at 0. On 20x20, GDH-DQN 79.3 % at 0.05 and 78.1 % at 0.02."""
     learning_starts: int = 2_000
     """Environment steps collected before the first gradient step."""
     gradient_steps: int = 2
@@ -144,7 +157,7 @@ class HDQNConfig:
                 "scene_bank",
                 "option_steps",
             ),
-            unit=("eps_start", "eps_end", "exploration_fraction"),
+            unit=("eps_start", "eps_end", "exploration_fraction", "lo_exploration_fraction"),
             discount=("gamma",),
         )
         if self.buffer_size < self.num_envs:
@@ -259,6 +272,9 @@ class HDQN:
         total = config.num_chunks * config.blocks_per_chunk
         self.eps = optax.linear_schedule(
             config.eps_start, config.eps_end, max(1, int(config.exploration_fraction * total))
+        )
+        self.lo_eps = optax.linear_schedule(
+            config.eps_start, config.eps_end, max(1, int(config.lo_exploration_fraction * total))
         )
         self.learn_after = math.ceil(config.learning_starts / config.num_envs)
         self._scale = jnp.asarray([env.height, env.width], jnp.float32)
@@ -385,7 +401,7 @@ class HDQN:
         sub = jnp.take_along_axis(cells, a[..., None, None], axis=-2)[..., 0, :]
         return a, sub
 
-    def _env_step(self, ts: HDQNState, eps):
+    def _env_step(self, ts: HDQNState, eps, lo_eps):
         cfg = self.cfg
         n = cfg.num_envs
         key, k_hi, k_act, k_rand, k_env = jax.random.split(ts.key, 5)
@@ -410,7 +426,7 @@ class HDQN:
         lo_obs = self.lo_obs(ts.obs, o.sub)
         greedy = jnp.argmax(self.lo_q(ts.lo.params, lo_obs), axis=-1).astype(jnp.int32)
         rand = jax.random.randint(k_rand, (n,), 0, self.n_lo)
-        action = jnp.where(jax.random.uniform(k_act, (n,)) < eps, rand, greedy)
+        action = jnp.where(jax.random.uniform(k_act, (n,)) < lo_eps, rand, greedy)
         # 3. Env step.
         obs, env_state, reward, term, trunc, info = self.venv.step(
             k_env, ts.env_state, action, self.env_params
@@ -612,7 +628,7 @@ class HDQN:
     def _block(self, ts: HDQNState, _):
         cfg = self.cfg
         eps = self.eps(ts.block)
-        ts, stats = self._env_step(ts, eps)
+        ts, stats = self._env_step(ts, eps, self.lo_eps(ts.block))
         learn = ts.block >= self.learn_after
         key, k_lo, k_hi = jax.random.split(ts.key, 3)
 

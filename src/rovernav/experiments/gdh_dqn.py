@@ -35,9 +35,21 @@ SINGLE_ENVS = ("10x10", "20x20")
 MULTI_ENVS = ("10x10", "20x20", "20x30")
 SINGLE_AGENTS = ("dqn-her", "dqn", "dqn-shape")
 MULTI_AGENTS = ("gdh-dqn", "h-dqn", "dqn-her")
-#: Environment steps per seed in the full reproduction (sized to fit 60 minutes on the
-#: 2-core reference machine with 10 seeds; REFERENCE.md gives no budget).
-FULL_STEPS = {"single-goal": 200_000, "multi-goal": 200_000}
+#: Environment steps per seed in the full reproduction, per (table, scene size), the same for
+#: every agent of a row (sized to fit 60 minutes on the 2-core reference machine with 10
+#: seeds; REFERENCE.md gives no budget). Multi-goal 10x10 gets 300k: H-DQN, without
+#: hindsight, starts to succeed only after its high level's exploration has decayed, at
+#: about 200k steps (greedy success 9.3 % after 200k, 85.3 % after 300k; 2 seeds,
+#: ``rovernav train rovernav/Mars-10x10-MultiGoal-v0 h-dqn --seeds 2 --steps N``). The
+#: larger scenes stay at 200k to keep within the hour (H-DQN is at 0.3 % there even after
+#: 300k).
+FULL_STEPS = {
+    ("single-goal", "10x10"): 200_000,
+    ("single-goal", "20x20"): 200_000,
+    ("multi-goal", "10x10"): 300_000,
+    ("multi-goal", "20x20"): 200_000,
+    ("multi-goal", "20x30"): 200_000,
+}
 QUICK = {"total_steps": 10_000, "chunk_steps": 5_000, "scene_bank": 1024, "learning_starts": 1000}
 
 #: The paper's figures (percent): (table, size, agent) -> metric -> value.
@@ -106,8 +118,10 @@ def cells(seeds: int, quick: bool) -> list[Cell]:
         ("single-goal", SINGLE_ENVS, SINGLE_AGENTS),
         ("multi-goal", MULTI_ENVS, MULTI_AGENTS),
     ):
-        cfg: dict[str, Any] = dict(QUICK) if quick else {"total_steps": FULL_STEPS[table]}
         for size in sizes:
+            cfg: dict[str, Any] = (
+                dict(QUICK) if quick else {"total_steps": FULL_STEPS[table, size]}
+            )
             for agent in agents:
                 out.append(
                     Cell(
@@ -231,6 +245,16 @@ through all goals). Each cell: mean over seeds and 95 % stratified bootstrap CI 
 """
 
 
+def budget_line(cell_list: list[Cell]) -> str:
+    """``single-goal 10x10 200,000, ...``: each (table, scene)'s env steps per seed."""
+    seen: dict[str, int] = {}
+    for c in cell_list:
+        steps = c.agent_config.get("total_steps")
+        if steps is not None:
+            seen.setdefault(f"{c.table} {size_of(c.env_id)}", int(steps))
+    return ", ".join(f"{k} {v:,}" for k, v in seen.items())
+
+
 def write_report(
     out: Path,
     settings: dict[str, Any],
@@ -255,6 +279,8 @@ def write_report(
         "",
         f"Wall-clock of this reproduction's cells: {sum(walls.values()):.0f} s in total "
         f"(this invocation: {total_wall:.0f} s).",
+        "",
+        f"Training budget per seed (env steps, every agent of a row): {budget_line(cell_list)}.",
         "",
     ]
     for table, (header, body) in tables.items():
