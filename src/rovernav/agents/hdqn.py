@@ -93,10 +93,11 @@ class HDQNConfig:
     layers on the high level's schedule almost every early episode ended within a few steps
     (99 % collisions in the first 60k steps) and the high level rarely saw a goal visited.
     Measured on Mars 10x10 with 3 goals, 2 seeds, greedy success on 1,000 fresh scenes
-    (``rovernav train rovernav/Mars-10x10-MultiGoal-v0 AGENT --seeds 2 --set
-    lo_exploration_fraction=X``): GDH-DQN 87.7 % at 0.5, 91.2 % at 0.1, **91.7 % at 0.05**,
-    91.2 % at 0.02, 90.2 % at 0; H-DQN 11.9 % at 0.5, 29.2 % at 0.1, 85.3 % at 0.05, 89.4 %
-    at 0.02, 88.3 % at 0. On 20x20, GDH-DQN 79.3 % at 0.05 and 78.1 % at 0.02."""
+    (``rovernav train rovernav/Mars-10x10-MultiGoal-v0 AGENT --seeds 2 --steps N --set
+    lo_exploration_fraction=X``), X = 0.5 / 0.1 / 0.05 / 0.02 / 0: GDH-DQN after 200k steps
+    87.3 / 89.3 / 88.7 / 88.7 / 91.0 %, after 300k - / 91.2 / 91.7 / 91.2 / 90.2 %; H-DQN
+    after 200k 11.9 / 29.2 / 9.3 / 20.9 / 12.5 %, after 300k - / - / 85.3 / 89.4 / 88.3 %.
+    On 20x20 (300k) GDH-DQN 79.3 % at 0.05 and 78.1 % at 0.02."""
     learning_starts: int = 2_000
     """Environment steps collected before the first gradient step."""
     gradient_steps: int = 2
