@@ -166,3 +166,33 @@ def test_learns_a_tiny_multi_goal_scene(variant, kw):
     ok = _learn(variant, **kw)
     # Both seeds must visit both goals on most of 300 fresh scenes (random: under 5 %).
     assert min(ok) >= 0.7, ok
+
+
+def test_low_level_explores_on_its_own_schedule():
+    """The low level's epsilon follows ``lo_exploration_fraction``, not the high level's."""
+    env = MarsMultiEnv(5, 5, n_goals=2)
+    cfg = HDQNConfig(
+        total_steps=8_000, num_envs=8, chunk_steps=2_000, exploration_fraction=0.5,
+        lo_exploration_fraction=0.05, scene_bank=0, hidden=(16,), hi_hidden=(16,),
+    )
+    ag = make_train(cfg, env, env.default_params)
+    blocks = cfg.num_chunks * cfg.blocks_per_chunk  # 1,000 blocks of 8 env steps
+    lo_end, hi_end = int(0.05 * blocks), int(0.5 * blocks)
+    assert float(ag.lo_eps(lo_end)) == 0.0 and float(ag.eps(lo_end)) == pytest.approx(0.9)
+    assert float(ag.eps(hi_end)) == 0.0
+    # With the high level fully random and the low level greedy, every low-level action
+    # written to replay is the low-level greedy action for the chosen subgoal.
+    @jax.jit
+    def step(ts, lo_eps):
+        new, _ = ag._env_step(ts, jnp.float32(1.0), lo_eps)
+        row = (new.lo_buffer.head - 1) % new.lo_buffer.data["action"].shape[0]
+        lo_obs = jax.tree.map(lambda x: x[row], new.lo_buffer.data["obs"])
+        greedy = jnp.argmax(ag.lo_q(ts.lo.params, lo_obs), axis=-1)
+        return new, (new.lo_buffer.data["action"][row] == greedy).mean()
+
+    ts = jax.jit(ag.init)(jax.random.PRNGKey(0))
+    for _ in range(5):
+        ts, agree = step(ts, jnp.float32(0.0))
+        assert float(agree) == 1.0
+    _, agree = step(ts, jnp.float32(1.0))  # a random low level: not all 8 actions greedy
+    assert float(agree) < 1.0

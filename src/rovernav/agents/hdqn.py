@@ -19,6 +19,10 @@ Two layers of DQN on the multi-goal Mars world (``envs/mars/multigoal.py``):
   into). Reaching the subgoal or a collision is terminal for the low level; running out of
   steps is a truncation and bootstraps.
 
+Each layer explores epsilon-greedily on its own linear schedule (as Kulkarni et al. anneal
+controller and meta-controller apart): the low level's over ``lo_exploration_fraction`` of
+the run, the high level's over ``exploration_fraction``.
+
 The number of high-level invocations is not fixed: the episode runs until every goal is
 visited, so it adapts to the number of goals (``n_goals`` of the env).
 
