@@ -14,6 +14,23 @@ import numpy as np
 REPS = 2000
 
 
+def finite_mean(values) -> float:
+    """Mean over the finite values (NaN if none): ``aggregate(values)["mean"]`` without the
+    bootstrap."""
+    x = np.asarray(values, np.float64).ravel()
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else float("nan")
+
+
+def interquartile_mean(scores) -> float:
+    """Interquartile mean, as ``rliable.metrics.aggregate_iqm`` (``scipy.stats.trim_mean``
+    with 25 % cut from each end, over all entries) without scipy's per-call argument
+    handling, which made the bootstrap of a study's tables take about a minute."""
+    s = np.sort(np.asarray(scores, np.float64).ravel())
+    k = int(0.25 * s.size)
+    return float(s[k : s.size - k].mean())
+
+
 def aggregate(values, reps: int = REPS, seed: int = 0) -> dict[str, float]:
     """``mean``, ``iqm``, ``ci_low``, ``ci_high`` (95 % CI of the mean) and ``n``."""
     x = np.asarray(values, np.float64).ravel()
@@ -35,7 +52,7 @@ def aggregate(values, reps: int = REPS, seed: int = 0) -> dict[str, float]:
         return {"mean": m, "iqm": m, "ci_low": m, "ci_high": m, "n": n}
 
     def agg(scores):
-        return np.array([metrics.aggregate_mean(scores), metrics.aggregate_iqm(scores)])
+        return np.array([metrics.aggregate_mean(scores), interquartile_mean(scores)])
 
     np.random.seed(seed)  # rliable draws from numpy's global generator
     points, cis = rly.get_interval_estimates({"x": x[:, None]}, agg, reps=reps)

@@ -309,7 +309,7 @@ def print_tables(rows, cell_list: list[Cell]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from rovernav.evaluation.stats import aggregate
+    from rovernav.evaluation.stats import finite_mean
 
     g = report.group(rows)
     console = Console()
@@ -328,7 +328,7 @@ def print_tables(rows, cell_list: list[Cell]) -> None:
             row = [size, c.agent]
             for m in [*cols, "greedy_success"]:
                 v = g.get((table, size, c.agent, m))
-                ours = f"{100 * aggregate(v)['mean']:.1f}" if v else "-"
+                ours = f"{100 * finite_mean(v):.1f}" if v else "-"
                 row.append(f"{ours} ({paper[m]:g})" if m in paper else ours)
             t.add_row(*row)
         console.print(t)

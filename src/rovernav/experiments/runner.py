@@ -15,6 +15,7 @@ run again from its start.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -25,6 +26,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+import jax
 
 from rovernav.agents.common.driver import RunConfig, UserError, train
 
@@ -177,18 +180,40 @@ def run_cells(
     if not todo:
         return walls
     if ray_address is None:
-        for i, c in enumerate(todo):
-            cell_dir = out / "cells" / c.name
-            resume = (cell_dir / "checkpoint.npz").exists()
-            t0 = time.perf_counter()
-            log(f"  [{i + 1}/{len(todo)}] {c.name}{' (resume)' if resume else ''}")
-            if cell_dir.exists() and not resume:
-                shutil.rmtree(cell_dir)  # started but no checkpoint yet: nothing to keep
-            train(c.run_config(), cell_dir, resume=resume, progress=progress)
-            walls[c.name] = time.perf_counter() - t0
-            _write_wall(cell_dir, walls[c.name])
+        with _shared_compilation_cache():
+            _run_in_process(todo, out, progress, log, walls)
         return walls
     return _run_cells_ray(todo, out, ray_address, log)
+
+
+@contextlib.contextmanager
+def _shared_compilation_cache():
+    """Cells of one study compile several identical programs (the scene generator and the
+    test scenes of a scene size are the same for every agent); JAX's persistent compilation
+    cache in a temporary folder lets the later cells load them instead of compiling again.
+    Left alone where the user has set a cache folder of their own."""
+    if jax.config.jax_compilation_cache_dir:
+        yield
+        return
+    with tempfile.TemporaryDirectory(prefix="rovernav-xla-") as tmp:
+        jax.config.update("jax_compilation_cache_dir", tmp)
+        try:
+            yield
+        finally:
+            jax.config.update("jax_compilation_cache_dir", None)
+
+
+def _run_in_process(todo, out, progress, log, walls) -> None:
+    for i, c in enumerate(todo):
+        cell_dir = out / "cells" / c.name
+        resume = (cell_dir / "checkpoint.npz").exists()
+        t0 = time.perf_counter()
+        log(f"  [{i + 1}/{len(todo)}] {c.name}{' (resume)' if resume else ''}")
+        if cell_dir.exists() and not resume:
+            shutil.rmtree(cell_dir)  # started but no checkpoint yet: nothing to keep
+        train(c.run_config(), cell_dir, resume=resume, progress=progress)
+        walls[c.name] = time.perf_counter() - t0
+        _write_wall(cell_dir, walls[c.name])
 
 
 def _run_cells_ray(todo: list[Cell], out: Path, address: str, log) -> dict[str, float]:
