@@ -62,3 +62,18 @@ def test_aggregate_mean_iqm_and_ci():
     same = aggregate([0.7, 0.7])
     assert same["ci_low"] == same["ci_high"] == 0.7
     assert aggregate([])["n"] == 0
+
+
+def test_interquartile_mean_by_hand_and_as_rliable():
+    from rliable import metrics
+
+    from rovernav.evaluation.stats import finite_mean, interquartile_mean
+
+    # 8 values: a quarter (2) cut from each end leaves 3, 4, 5, 6.
+    assert interquartile_mean([7, 1, 100, 3, 5, 2, 6, 4]) == pytest.approx(4.5)
+    rng = np.random.default_rng(0)
+    for n in range(1, 13):
+        x = rng.normal(size=(n, 1))
+        assert interquartile_mean(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
+    assert finite_mean([0.2, float("nan"), 0.4]) == pytest.approx(0.3)
+    assert np.isnan(finite_mean([float("nan")]))
