@@ -51,6 +51,42 @@ def test_actor_outputs_sigmoid_v_and_tanh_w_in_the_action_box():
     np.testing.assert_allclose(a[:, 1], p.w_max * np.tanh(z[:, 1]), rtol=1e-5, atol=1e-7)
 
 
+def test_action_margin_clips_forward_and_passes_the_gradient_back():
+    from rovernav.agents.ddpg import Actor
+
+    m = 0.25
+    actor = Actor(hidden=(), squash=("sigmoid", "tanh"), final_init=3e-3, margin=m)
+    x = jnp.ones((1, 3))
+    params = actor.init(jax.random.PRNGKey(0), x)
+
+    def with_bias(b):  # zero kernel: z = b
+        k = jnp.zeros_like(params["params"]["Dense_0"]["kernel"])
+        return {"params": {"Dense_0": {"kernel": k, "bias": b}}}
+
+    # z = (0.5, -0.2): inside the box, u = 1.25 (2 sigmoid(0.5) - 1), 1.25 tanh(-0.2).
+    u = np.asarray(actor.apply(with_bias(jnp.array([0.5, -0.2])), x))[0]
+    inside = [1.25 * (2 / (1 + math.exp(-0.5)) - 1), 1.25 * math.tanh(-0.2)]
+    np.testing.assert_allclose(u, inside, rtol=1e-6)
+    # z = (3, -3): 1.25 (2 sigmoid(3) - 1) = 1.132 and 1.25 tanh(-3) = -1.244 clip to +-1;
+    # the bound is reached at sigmoid = 0.9 (z = ln 9), not only as z -> inf.
+    b = jnp.array([3.0, -3.0])
+    u = np.asarray(actor.apply(with_bias(b), x))[0]
+    np.testing.assert_array_equal(u, [1.0, -1.0])
+    u_edge = np.asarray(actor.apply(with_bias(jnp.array([math.log(9.0), 0.0])), x))[0]
+    np.testing.assert_allclose(u_edge[0], 1.0, atol=1e-6)
+    # The gradient goes through the clip as if it were not there (straight-through).
+    g = jax.grad(lambda b: actor.apply(with_bias(b), x).sum())(b)
+    sig3 = 1 / (1 + math.exp(-3.0))
+    expected = [(1 + m) * 2 * sig3 * (1 - sig3), (1 + m) * (1 - math.tanh(3.0) ** 2)]
+    np.testing.assert_allclose(g, expected, rtol=1e-4)
+    # Margin 0 is the paper's actor: no clip, the bound only as z -> inf.
+    plain = Actor(hidden=(), squash=("sigmoid", "tanh"), final_init=3e-3)
+    u0 = np.asarray(plain.apply(with_bias(b), x))[0]
+    np.testing.assert_allclose(u0, [2 * sig3 - 1, math.tanh(-3.0)], rtol=1e-6)
+    with pytest.raises(ConfigError, match="action_margin"):
+        DDPGConfig(**TINY, action_margin=-0.1).validate()
+
+
 def test_one_update_moves_the_targets_by_tau():
     cfg = DDPGConfig(**{**TINY, "tau": 0.25})
     agent = make_train(cfg, ENV, ENV.default_params)
@@ -114,13 +150,14 @@ def test_config_is_checked_by_name():
 def test_ddpg_learns_to_reach_targets_without_obstacles():
     # A short version of the task: targets 0.3 m away (6 s at full speed), 15 s limit and
     # the Markov timeout (no -100 at the limit), small networks, faster learning rates.
-    # Actor lr 3e-4: with 1e-3, 3 of 6 seeds ended with a saturated actor on one of our
-    # machines (floating-point results differ between CPUs); 3e-4 reached 100 % on 10 of
-    # 10 seeds there.
+    # Floating-point results differ between CPUs, and this budget has to hold on any: on
+    # an Intel Xeon, 48,000 steps left 13 of 24 seeds short of the targets (circling in at
+    # 6-7 cm) and 3 of 24 with action_margin 0.25; 96,000 steps left 1 of 16 and 0 of 16.
+    # Actor lr 3e-4: with 1e-3, 3 of 6 seeds ended with a saturated actor on an AMD EPYC.
     params = ENV.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
     cfg = DDPGConfig(
-        total_steps=48_000,
-        chunk_steps=16_000,
+        total_steps=96_000,
+        chunk_steps=32_000,
         num_envs=16,
         gradient_steps=8,
         batch_size=128,
@@ -130,9 +167,10 @@ def test_ddpg_learns_to_reach_targets_without_obstacles():
         critic_lr=1e-3,
         tau=0.005,
         learning_starts=2_000,
-        buffer_size=48_000,
+        buffer_size=96_000,
         noise="gaussian",
         noise_sigma=0.2,
+        action_margin=0.25,
     )
     agent = make_train(cfg, ENV, params)
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))

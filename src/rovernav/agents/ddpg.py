@@ -100,6 +100,11 @@ class DDPGConfig:
     lower bound is 0 (v in [0, v_max]), tanh elsewhere (w in [-w_max, w_max])."""
     final_init: float = 3e-3
     """Half-width of the uniform init of both final layers (Lillicrap et al.: 3e-3)."""
+    action_margin: float = 0.0
+    """Stretch of the squashed actor output before it is clipped to the action box:
+    ``u = clip((1 + m) squash(z), -1, 1)``, the gradient passing straight through the
+    clip. 0 is the paper's actor, whose sigmoid reaches v_max only as z -> inf; with m > 0
+    the bounds are reached at a finite z (m = 0.25: sigmoid 0.9, z = 2.2)."""
     normalize_obs: bool = True
     """Scale observations to [-1, 1] with the observation space's (finite) bounds."""
     noise: Literal["ou", "gaussian"] = "ou"
@@ -143,7 +148,7 @@ class DDPGConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be finite and > 0, got {value}")
-        for name in ("noise_sigma", "ou_theta", "final_init"):
+        for name in ("noise_sigma", "ou_theta", "final_init", "action_margin"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0, got {value}")
@@ -193,6 +198,7 @@ class Actor(nn.Module):
     hidden: Sequence[int]
     squash: Sequence[str]  # per output unit: "sigmoid" or "tanh"
     final_init: float
+    margin: float = 0.0  # DDPGConfig.action_margin
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
@@ -204,7 +210,12 @@ class Actor(nn.Module):
         # 2 sigmoid(z) - 1 maps to [-1, 1] like tanh; after the affine map to the box it is
         # exactly v_max sigmoid(z) on [0, v_max].
         sig = jnp.asarray([s == "sigmoid" for s in self.squash])
-        return jnp.where(sig, 2.0 * nn.sigmoid(z) - 1.0, jnp.tanh(z))
+        u = jnp.where(sig, 2.0 * nn.sigmoid(z) - 1.0, jnp.tanh(z))
+        if self.margin == 0.0:
+            return u
+        u = (1.0 + self.margin) * u
+        # Clipped going forward, the identity going back (straight-through).
+        return u + jax.lax.stop_gradient(jnp.clip(u, -1.0, 1.0) - u)
 
 
 class Critic(nn.Module):
@@ -282,7 +293,9 @@ class DDPG:
         self.obs_centre = jnp.asarray(np.where(scale_ok, (olo + ohi) / 2, 0.0), jnp.float32)
         self.obs_half = jnp.asarray(np.where(scale_ok, (ohi - olo) / 2, 1.0), jnp.float32)
 
-        self.actor = Actor(tuple(config.actor_hidden), self.squash, config.final_init)
+        self.actor = Actor(
+            tuple(config.actor_hidden), self.squash, config.final_init, config.action_margin
+        )
         self.critic = Critic(
             tuple(config.critic_hidden), config.critic_action_layer, config.final_init
         )
