@@ -45,6 +45,13 @@ stay the authors'; the replay holds the whole run. In the full study 2 of 10 DDP
 in the free arena (seeds 1 and 6) ended with an actor saturated to v = 0, w = -w_max for
 every input; a penalty on the actor's pre-squash outputs (0.01 or 0.001 x mean z^2, 10
 seeds, 200,000 steps) left 6 and 2 of 10 seeds failing, so the study runs without it.
+What the study does use is ``action_margin = 0.25`` (``agents/ddpg.py``): the actor's
+squashed output stretched by 1.25 and clipped to the action box, the gradient straight
+through the clip, so v_max and +-w_max are reached at sigmoid 0.9 / tanh 0.8 instead of
+only in the limit. Measured with 4 seeds, the same seeds and DQN cells on both sides (free
+arena, one target): without it one seed reached none of the eight test targets (24 of 32
+reached) and the others drove at 20.4-23.2 s per target, mean 21.39 s; with it 32 of 32,
+mean 19.78 s (IPC 19.85 s); with obstacles 18 and 15 of 32 reached.
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000
 steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
@@ -113,6 +120,7 @@ FULL: dict[str, dict[str, Any]] = {
         "buffer_size": FULL_STEPS,
         "actor_lr": 1e-4,
         "critic_lr": 1e-3,
+        "action_margin": 0.25,
     },
 }
 QUICK_COMMON = {
@@ -849,8 +857,9 @@ def budget_line(quick: bool) -> str:
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, "
         f"{updates:,} gradient steps (batch {base.batch_size}); networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
-        f"{'-'.join(map(str, ddpg['actor_hidden']))} (the authors': 512 wide, 800,000 steps "
-        "and updates; why the study differs: experiments/position_control.py)."
+        f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
+        f"{ddpg.get('action_margin', 0.0):g} (the authors': 512 wide, 800,000 steps "
+        "and updates, no margin; why the study differs: experiments/position_control.py)."
     )
 
 
