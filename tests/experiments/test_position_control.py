@@ -93,6 +93,42 @@ def test_study_writes_every_table_and_figure(study):
     assert all(x["method"] in pc.LEARNED for x in result["misses"])
 
 
+def test_fastest_discrete_run_against_the_dubins_closed_form(study):
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    out, _, _, rows = study
+    t = {
+        b: _value(rows, pc.BOUND, "free", "turn-then-straight", f"time@{b:g}")
+        for b in TEST_BEARINGS_DEG
+    }
+    # Closed form of a fixed-speed car (v = 0.05 m/s, w = pi/4 rad/s: radius r = v / w)
+    # from the origin, heading 0, to a target D = 0.95 m out at bearing b (left turn):
+    # turning circle centred at (0, r); leave it along the tangent through the target P,
+    # heading psi with sin(angle(c - P) - psi) = r / |c - P|; arc r psi, then the tangent
+    # |TP| = sqrt(|c - P|^2 - r^2) less the 0.05 m tolerance.
+    v, w, D = 0.05, math.pi / 4, 0.95
+    r = v / w
+    for b in (0.0, 45.0, 90.0, 135.0, 178.0):
+        px, py = D * math.cos(math.radians(b)), D * math.sin(math.radians(b))
+        cx, cy = -px, r - py
+        dist = math.hypot(cx, cy)
+        psi = (math.atan2(cy, cx) - math.pi + math.asin(r / dist)) % (2 * math.pi)
+        if psi > 2 * math.pi - 1e-9:
+            psi = 0.0
+        hand = (r * psi + math.sqrt(dist**2 - r**2) - 0.05) / v
+        # The env turns in 50 ms steps (2.25 degrees each) and checks d every step: up to a
+        # step of heading and a step of time apart.
+        assert abs(t[b] - hand) <= 0.15, (b, t[b], hand)
+    assert t[0.0] in (18.0, 18.05)  # 0.9 m at 0.0025 m a step: 360 steps, d < 0.05 on 360-361
+    for left, right in ((45, 315), (90, 270), (135, 225)):
+        assert t[left] == t[right]  # mirror images
+    assert t[0.0] < t[45.0] < t[90.0] < t[135.0] < t[178.0]
+    mean = _value(rows, pc.BOUND, "free", "turn-then-straight", "time")
+    assert mean == pytest.approx(np.mean(list(t.values())))
+    text = (out / "report.md").read_text()
+    assert f"takes {mean:.2f} s on average over the eight test targets" in text
+
+
 def test_study_refuses_other_settings_in_the_same_folder(study):
     out = study[0]
     with pytest.raises(UserError, match="other settings"):

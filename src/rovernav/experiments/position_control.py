@@ -313,6 +313,84 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
+def fastest_discrete_times(max_turn_steps: int = 90, horizon: int = 600) -> np.ndarray:
+    """Seconds to each single test target (``TEST_BEARINGS_DEG`` order) of the fastest run
+    of the form "turn at the full rate for k steps, then straight" that the DQN's action
+    set allows (v = v_max always, w in {-w_max, 0, +w_max}): every k < ``max_turn_steps``
+    and both turn sides, driven through the env's own step in the free test arena. A
+    fixed-speed car's shortest way to a point outside its turning circle is an arc at the
+    full rate then a straight line (Dubins), so this is about the fastest DQN can be;
+    NaN where no such run gets there within ``horizon`` steps."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    env, params, scenes = eval_env(False, 1)
+    free = jax.tree.map(lambda a: a[0], scenes)
+    key = jax.random.PRNGKey(TEST_KEY)
+
+    def run(j, turn, k):
+        p = params.replace(scene=free, test_target=j)
+        _, st = env.reset(key, p)
+
+        def body(carry, t):
+            st, done, steps = carry
+            action = jnp.where(t < k, turn, 1)  # 0 / 2: full turn either way, 1: straight
+            _, nxt, _, term, trunc, info = env.step(key, st, action, p)
+            steps = jnp.where(~done & term & info["is_success"], t + 1, steps)
+            st = jax.tree.map(lambda a, b: jnp.where(done, a, b), st, nxt)
+            return (st, done | term | trunc, steps), None
+
+        init = (st, jnp.bool_(False), jnp.int32(horizon + 1))
+        (_, _, steps), _ = jax.lax.scan(body, init, jnp.arange(horizon))
+        return steps
+
+    f = jax.vmap(run, in_axes=(None, None, 0))  # k
+    f = jax.vmap(f, in_axes=(None, 0, None))  # turn side
+    f = jax.jit(jax.vmap(f, in_axes=(0, None, None)))  # target
+    n = len(TEST_BEARINGS_DEG)
+    steps = np.asarray(f(jnp.arange(n), jnp.array([0, 2]), jnp.arange(max_turn_steps)))
+    best = steps.reshape(n, -1).min(axis=1).astype(np.float64)
+    return np.where(best <= horizon, best * float(params.dt), np.nan)
+
+
+def fastest_discrete_rows() -> list[dict[str, Any]]:
+    """``fastest_discrete_times`` as result rows (table ``dqn-bound``, free arena)."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    t = fastest_discrete_times()
+    base = {"table": BOUND, "env": "free", "agent": "turn-then-straight", "seed": 0}
+    pairs = zip(TEST_BEARINGS_DEG, t, strict=True)
+    rows = [{**base, "metric": f"time@{b:g}", "value": float(v)} for b, v in pairs]
+    return rows + [{**base, "metric": "time", "value": _finite_mean(t)}]
+
+
+#: Table of ``fastest_discrete_rows``.
+BOUND = "dqn-bound"
+
+
+def bound_lines(rows: list[dict[str, Any]]) -> list[str]:
+    """The report's paragraph on the fastest run DQN's actions allow, beside IPC's."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    g = report.group(rows)
+    t = g.get((BOUND, "free", "turn-then-straight", "time"), [])
+    ipc = g.get(("one-target", "free", "ipc", "time"), [])
+    dqn = _finite_mean(g.get(("one-target", "free", "dqn", "time"), []))
+    if not t or not ipc:
+        return []
+    per = ", ".join(
+        f"{b:g}: {g[(BOUND, 'free', 'turn-then-straight', f'time@{b:g}')][0]:.2f}"
+        for b in TEST_BEARINGS_DEG
+    )
+    return [
+        "The fastest run of the form 'turn at the full rate for k steps, then straight' that "
+        "DQN's actions allow (v = v_max always, w in {-w_max, 0, +w_max}; every k and both "
+        "sides, through the env's own step, free arena) takes "
+        f"{t[0]:.2f} s on average over the eight test targets ({per} s by bearing), against "
+        f"IPC's {ipc[0]:.2f} s and our DQN's {dqn:.2f} s: the room the paper's DQN < IPC "
+        f"ordering on time leaves here is {ipc[0] - t[0]:.2f} s.",
+    ]
+
+
 def task_done(tr: dict[str, np.ndarray]) -> bool:
     """The run reached its last target with no collision (a collision on the step that
     reaches a target counts as the collision)."""
@@ -892,6 +970,7 @@ def write_report(out, settings, rows, misses, walls, total_wall, figures) -> str
         parts += [f"## {title}", "", report.markdown_table(header, body), ""]
     parts += ["## The paper's ordering: DDPG <= DQN < the best classical controller?", ""]
     parts += ordering_lines(rows) + [""]
+    parts += bound_lines(rows) + [""]
     parts += ["## Every test target reached without collision?", ""]
     parts += reach_lines(rows, misses) + [""]
     parts += [
@@ -982,7 +1061,7 @@ def reproduce(
     measured = cell_walls(out, run_cells(cell_list, out, ray_address, progress=progress))
     test = evaluate_methods(out, cell_list)
     train_rows, train_walls, panels = training_rows(out, cell_list, measured)
-    rows = test["rows"] + train_rows
+    rows = test["rows"] + train_rows + fastest_discrete_rows()
     report.write_results_csv(out / "results.csv", rows)
     figures = {
         "TP1-TP3 paths": plot_tours(out / "trajectories.png", test["tours"]).name,
