@@ -1,0 +1,72 @@
+"""How many seeds of DDPG's learning test task fall short of it (not a speed benchmark).
+
+The task of ``tests/agents/test_ddpg.py::test_ddpg_learns_to_reach_targets_without_obstacles``
+(targets 0.3 m away, 15 s limit, 64-64 networks), trained for ``--seeds`` vmapped seeds;
+a seed falls short when its greedy policy reaches fewer than 80 % of 200 targets (the
+test's line). Floating-point results differ between CPUs, so a test budget that holds on
+one machine can fail on another; this is the measurement behind the test's budget.
+
+Run: ``.venv/bin/python benchmarks/ddpg_test_task_seeds.py --seeds 16 --steps 96000
+--margin 0.25``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+
+from rovernav.agents.ddpg import DDPGConfig, make_train
+from rovernav.envs.position import PositionEnv
+from rovernav.evaluation.rollout import rollout, summarize
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=16)
+    ap.add_argument("--steps", type=int, default=96_000)
+    ap.add_argument("--margin", type=float, default=0.25, help="DDPGConfig.action_margin")
+    a = ap.parse_args()
+    env = PositionEnv(continuous=True)
+    params = env.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
+    cfg = DDPGConfig(
+        total_steps=a.steps,
+        chunk_steps=16_000,
+        num_envs=16,
+        gradient_steps=8,
+        batch_size=128,
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
+        actor_lr=3e-4,
+        critic_lr=1e-3,
+        tau=0.005,
+        learning_starts=2_000,
+        buffer_size=a.steps,
+        noise="gaussian",
+        noise_sigma=0.2,
+        action_margin=a.margin,
+    )
+    agent = make_train(cfg, env, params)
+    t = time.perf_counter()
+    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), a.seeds))
+    chunk = jax.jit(jax.vmap(agent.train_chunk))
+    for _ in range(cfg.num_chunks):
+        ts, _ = chunk(ts)
+    pol = agent.policy()
+    key = jax.random.PRNGKey(11)
+    greedy = jax.jit(jax.vmap(lambda p: rollout(env, params, pol, p, key, 200)))(ts.params)
+    success = [
+        summarize(jax.tree.map(lambda x, s=s: x[s], greedy))["success_rate"]
+        for s in range(a.seeds)
+    ]
+    short = sum(s < 0.8 for s in success)
+    print(f"success per seed: {' '.join(f'{s:.2f}' for s in success)}")
+    print(
+        f"{short} of {a.seeds} seeds short of 80 % ({a.steps:,} steps, action_margin "
+        f"{a.margin:g}; {time.perf_counter() - t:.0f} s; {jax.devices()[0].device_kind})"
+    )
+
+
+if __name__ == "__main__":
+    main()
