@@ -86,7 +86,9 @@ def dqn_parts(steps: int) -> dict[str, float]:
         params = jax.tree.map(lambda x: x + c, ts.params)
         target = jax.tree.map(lambda x: x + c, ts.target_params)
         loss, g = grad(params, target, *fixed)
-        return c + loss * 1e-9 + jax.tree.leaves(g)[0].mean() * 1e-9, None
+        # Every leaf's gradient is used: XLA drops the products of any it could skip.
+        used = sum(leaf.mean() for leaf in jax.tree.leaves(g))
+        return c + loss * 1e-9 + used * 1e-9, None
 
     def update_body(c, i):
         new, loss = ag._update(c, buf, jax.random.fold_in(jax.random.PRNGKey(2), i))
