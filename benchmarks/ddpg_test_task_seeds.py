@@ -1,7 +1,9 @@
 """How many seeds of DDPG's learning test task fall short of it (not a speed benchmark).
 
 The task of ``tests/agents/test_ddpg.py::test_ddpg_learns_to_reach_targets_without_obstacles``
-(targets 0.3 m away, 15 s limit, 64-64 networks), trained for ``--seeds`` vmapped seeds;
+(targets 0.3 m away, 15 s limit, 64-64 networks; read from that file, so the two cannot
+drift apart), with ``--steps`` and ``--margin`` in place of its budget and action margin,
+trained for ``--seeds`` vmapped seeds;
 a seed falls short when its greedy policy reaches fewer than 80 % of 200 targets (the
 test's line). Floating-point results differ between CPUs, so a test budget that holds on
 one machine can fail on another; this is the measurement behind the test's budget.
@@ -13,13 +15,18 @@ Run: ``.venv/bin/python benchmarks/ddpg_test_task_seeds.py --seeds 16 --steps 96
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 
 from rovernav.agents.ddpg import DDPGConfig, make_train
 from rovernav.envs.position import PositionEnv
 from rovernav.evaluation.rollout import rollout, summarize
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "agents"))
+from test_ddpg import LEARNING_TASK, LEARNING_TASK_ENV  # noqa: E402
 
 
 def main():
@@ -29,24 +36,9 @@ def main():
     ap.add_argument("--margin", type=float, default=0.25, help="DDPGConfig.action_margin")
     a = ap.parse_args()
     env = PositionEnv(continuous=True)
-    params = env.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
-    cfg = DDPGConfig(
-        total_steps=a.steps,
-        chunk_steps=16_000,
-        num_envs=16,
-        gradient_steps=8,
-        batch_size=128,
-        actor_hidden=(64, 64),
-        critic_hidden=(64, 64),
-        actor_lr=3e-4,
-        critic_lr=1e-3,
-        tau=0.005,
-        learning_starts=2_000,
-        buffer_size=a.steps,
-        noise="gaussian",
-        noise_sigma=0.2,
-        action_margin=a.margin,
-    )
+    params = env.make_params(**LEARNING_TASK_ENV)
+    budget = {"total_steps": a.steps, "buffer_size": a.steps, "action_margin": a.margin}
+    cfg = DDPGConfig(**{**LEARNING_TASK, **budget, "chunk_steps": 16_000})
     agent = make_train(cfg, env, params)
     t = time.perf_counter()
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), a.seeds))

@@ -147,31 +147,36 @@ def test_config_is_checked_by_name():
     assert AGENTS["dqn-khepera"].base_config.hidden == (512, 512, 256)
 
 
+#: The learning test's task and budget (``benchmarks/ddpg_test_task_seeds.py`` runs it for
+#: many seeds, to size the budget): targets 0.3 m away (6 s at full speed), 15 s limit and
+#: the Markov timeout (no -100 at the limit), small networks, faster learning rates.
+#: Floating-point results differ between CPUs, and this budget has to hold on any: on an
+#: Intel Xeon, 48,000 steps left 13 of 24 seeds short of the targets (circling in at 6-7 cm)
+#: and 3 of 24 with action_margin 0.25; 96,000 steps left 1 of 16 and 0 of 16.
+#: Actor lr 3e-4: with 1e-3, 3 of 6 seeds ended with a saturated actor on an AMD EPYC.
+LEARNING_TASK_ENV = dict(train_radius=0.3, max_steps=300, reward_timeout=0.0)
+LEARNING_TASK = dict(
+    total_steps=96_000,
+    chunk_steps=32_000,
+    num_envs=16,
+    gradient_steps=8,
+    batch_size=128,
+    actor_hidden=(64, 64),
+    critic_hidden=(64, 64),
+    actor_lr=3e-4,
+    critic_lr=1e-3,
+    tau=0.005,
+    learning_starts=2_000,
+    buffer_size=96_000,
+    noise="gaussian",
+    noise_sigma=0.2,
+    action_margin=0.25,
+)
+
+
 def test_ddpg_learns_to_reach_targets_without_obstacles():
-    # A short version of the task: targets 0.3 m away (6 s at full speed), 15 s limit and
-    # the Markov timeout (no -100 at the limit), small networks, faster learning rates.
-    # Floating-point results differ between CPUs, and this budget has to hold on any: on
-    # an Intel Xeon, 48,000 steps left 13 of 24 seeds short of the targets (circling in at
-    # 6-7 cm) and 3 of 24 with action_margin 0.25; 96,000 steps left 1 of 16 and 0 of 16.
-    # Actor lr 3e-4: with 1e-3, 3 of 6 seeds ended with a saturated actor on an AMD EPYC.
-    params = ENV.make_params(train_radius=0.3, max_steps=300, reward_timeout=0.0)
-    cfg = DDPGConfig(
-        total_steps=96_000,
-        chunk_steps=32_000,
-        num_envs=16,
-        gradient_steps=8,
-        batch_size=128,
-        actor_hidden=(64, 64),
-        critic_hidden=(64, 64),
-        actor_lr=3e-4,
-        critic_lr=1e-3,
-        tau=0.005,
-        learning_starts=2_000,
-        buffer_size=96_000,
-        noise="gaussian",
-        noise_sigma=0.2,
-        action_margin=0.25,
-    )
+    params = ENV.make_params(**LEARNING_TASK_ENV)
+    cfg = DDPGConfig(**LEARNING_TASK)
     agent = make_train(cfg, ENV, params)
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
