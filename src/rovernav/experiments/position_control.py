@@ -40,7 +40,7 @@ targets, greedy): DDPG 64-64 reached 100 % free / 69 % with obstacles, DQN 64-64
 al.'s 1e-4 (actor) and 1e-3 (critic); DQN 1e-4 with double-DQN targets and a hard target
 copy every 1,000 updates, because at 16 updates per vector step the authors' copy every
 100 updates (with lr 1.5e-4 or 5e-4) made the Q-values diverge (loss 1e3-1e5, measured).
-Discount, batch, OU noise, epsilon (1 -> 0.1 over the first 75 % of the run) and warm-up
+Discount, OU noise, epsilon (1 -> 0.1 over the first 75 % of the run) and warm-up
 stay the authors'; the replay holds the whole run. In the full study 2 of 10 DDPG seeds
 in the free arena (seeds 1 and 6) ended with an actor saturated to v = 0, w = -w_max for
 every input; a penalty on the actor's pre-squash outputs (0.01 or 0.001 x mean z^2, 10
@@ -51,7 +51,11 @@ through the clip, so v_max and +-w_max are reached at sigmoid 0.9 / tanh 0.8 ins
 only in the limit. Measured with 4 seeds, the same seeds and DQN cells on both sides (free
 arena, one target): without it one seed reached none of the eight test targets (24 of 32
 reached) and the others drove at 20.4-23.2 s per target, mean 21.39 s; with it 32 of 32,
-mean 19.78 s (IPC 19.85 s); with obstacles 18 and 15 of 32 reached.
+mean 19.78 s (IPC 19.85 s); with obstacles 18 and 15 of 32 reached. DQN samples batches
+of 128 (the authors': 32), which steadies its Q-values between its three near-equal
+actions: 4 seeds, same seeds both ways, free-arena mean time 21.59 -> 20.58 s (32 of 32
+targets reached either way), obstacle-arena targets reached 11 -> 14 of 32; its cells take
+about 2.3x as long.
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000
 steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
@@ -110,6 +114,7 @@ FULL: dict[str, dict[str, Any]] = {
         "lr": 1e-4,
         "double_dqn": True,
         "target_update_interval": 1_000,
+        "batch_size": 128,
     },
     "ddpg": {
         "actor_hidden": STUDY_NETS,
@@ -930,14 +935,17 @@ def budget_line(quick: bool) -> str:
     b = QUICK if quick else FULL
     dqn, ddpg = b["dqn"], b["ddpg"]
     base = get_agent(LEARNED["dqn"]).base_config
+    ddpg_base = get_agent(LEARNED["ddpg"]).base_config
     updates = dqn["total_steps"] * dqn["gradient_steps"] // base.num_envs
+    batch_dqn = dqn.get("batch_size", base.batch_size)
+    batch_ddpg = ddpg.get("batch_size", ddpg_base.batch_size)
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, "
-        f"{updates:,} gradient steps (batch {base.batch_size}); networks DQN "
+        f"{updates:,} gradient steps (batch DQN {batch_dqn}, DDPG {batch_ddpg}); networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
-        f"{ddpg.get('action_margin', 0.0):g} (the authors': 512 wide, 800,000 steps "
-        "and updates, no margin; why the study differs: experiments/position_control.py)."
+        f"{ddpg.get('action_margin', 0.0):g} (the authors': 512 wide, batch 32, 800,000 "
+        "steps and updates, no margin; why the study differs: experiments/position_control.py)."
     )
 
 
