@@ -365,31 +365,24 @@ LIST_FLAGS = ("--set", "--env-set")
 
 def _merge_repeated(argv: list[str]) -> list[str]:
     """``--set a=1 --set b=2`` means ``--set a=1 b=2`` (argparse would keep only the last)."""
-    out: list[str] = []
-    where: dict[str, int] = {}  # flag -> index in ``out`` after its values so far
+    values: dict[str, list[str]] = {}  # flag -> its values, in order, from every occurrence
+    out: list[str | list[str]] = []  # tokens; each list flag's values sit at its first use
     i = 0
     while i < len(argv):
-        tok = argv[i]
-        flag, eq, first = tok.partition("=")
-        if flag in LIST_FLAGS:
-            vals = [first] if eq else []
-            i += 1
-            while i < len(argv) and not argv[i].startswith("-"):
-                vals.append(argv[i])
-                i += 1
-            if flag in where:
-                at = where[flag]
-                out[at:at] = vals
-                where = {f: j + len(vals) if j >= at and f != flag else j for f, j in where.items()}
-                where[flag] = at + len(vals)
-            else:
-                out.append(flag)
-                out.extend(vals)
-                where[flag] = len(out)
-            continue
-        out.append(tok)
+        flag, eq, first = argv[i].partition("=")
         i += 1
-    return out
+        if flag not in LIST_FLAGS:
+            out.append(argv[i - 1])
+            continue
+        if flag not in values:
+            values[flag] = []
+            out += [flag, values[flag]]
+        if eq:
+            values[flag].append(first)
+        while i < len(argv) and not argv[i].startswith("-"):
+            values[flag].append(argv[i])
+            i += 1
+    return [t for tok in out for t in (tok if isinstance(tok, list) else [tok])]
 
 
 def _parse(argv):

@@ -75,7 +75,8 @@ import numpy as np
 
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
 from rovernav.evaluation.policy import Policy
-from rovernav.evaluation.rollout import record_episode
+from rovernav.evaluation.rollout import record_episode, rollout
+from rovernav.evaluation.stats import finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import Cell, check_output, run_cells
 
@@ -318,11 +319,26 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
+def turn_then_straight() -> Policy:
+    """Open-loop policy of the discrete action set, params ``(turn, k)``: action ``turn``
+    (0 or 2, the full rate either way) for the first ``k`` steps, then 1 (straight)."""
+
+    def init(key, params):
+        turn, k = params
+        return turn, k, jnp.int32(0)
+
+    def act(carry, obs, env_state, key):
+        turn, k, t = carry
+        return jnp.where(t < k, turn, 1), (turn, k, t + 1)
+
+    return Policy(name="turn-then-straight", init=init, act=act)
+
+
 def fastest_discrete_times(max_turn_steps: int = 90, horizon: int = 600) -> np.ndarray:
     """Seconds to each single test target (``TEST_BEARINGS_DEG`` order) of the fastest run
     of the form "turn at the full rate for k steps, then straight" that the DQN's action
     set allows (v = v_max always, w in {-w_max, 0, +w_max}): every k < ``max_turn_steps``
-    and both turn sides, driven through the env's own step in the free test arena. A
+    and both turn sides, through the one rollout path (``rollout``) in the free test arena. A
     fixed-speed car's shortest way to a point outside its turning circle is an arc at the
     full rate then a straight line (Dubins), so this is about the fastest DQN can be;
     NaN where no such run gets there within ``horizon`` steps."""
@@ -331,22 +347,12 @@ def fastest_discrete_times(max_turn_steps: int = 90, horizon: int = 600) -> np.n
     env, params, scenes = eval_env(False, 1)
     free = jax.tree.map(lambda a: a[0], scenes)
     key = jax.random.PRNGKey(TEST_KEY)
+    policy = turn_then_straight()
 
     def run(j, turn, k):
-        p = params.replace(scene=free, test_target=j)
-        _, st = env.reset(key, p)
-
-        def body(carry, t):
-            st, done, steps = carry
-            action = jnp.where(t < k, turn, 1)  # 0 / 2: full turn either way, 1: straight
-            _, nxt, _, term, trunc, info = env.step(key, st, action, p)
-            steps = jnp.where(~done & term & info["is_success"], t + 1, steps)
-            st = jax.tree.map(lambda a, b: jnp.where(done, a, b), st, nxt)
-            return (st, done | term | trunc, steps), None
-
-        init = (st, jnp.bool_(False), jnp.int32(horizon + 1))
-        (_, _, steps), _ = jax.lax.scan(body, init, jnp.arange(horizon))
-        return steps
+        p = params.replace(scene=free, test_target=j, max_steps=horizon)
+        res = jax.tree.map(lambda a: a[0], rollout(env, p, policy, (turn, k), key, 1))
+        return jnp.where(res["success"] & ~res["collision"], res["steps"], horizon + 1)
 
     f = jax.vmap(run, in_axes=(None, None, 0))  # k
     f = jax.vmap(f, in_axes=(None, 0, None))  # turn side
@@ -365,7 +371,7 @@ def fastest_discrete_rows() -> list[dict[str, Any]]:
     base = {"table": BOUND, "env": "free", "agent": "turn-then-straight", "seed": 0}
     pairs = zip(TEST_BEARINGS_DEG, t, strict=True)
     rows = [{**base, "metric": f"time@{b:g}", "value": float(v)} for b, v in pairs]
-    return rows + [{**base, "metric": "time", "value": _finite_mean(t)}]
+    return rows + [{**base, "metric": "time", "value": finite_mean(t)}]
 
 
 #: Table of ``fastest_discrete_rows``.
@@ -379,7 +385,7 @@ def bound_lines(rows: list[dict[str, Any]]) -> list[str]:
     g = report.group(rows)
     t = g.get((BOUND, "free", "turn-then-straight", "time"), [])
     ipc = g.get(("one-target", "free", "ipc", "time"), [])
-    dqn = _finite_mean(g.get(("one-target", "free", "dqn", "time"), []))
+    dqn = finite_mean(g.get(("one-target", "free", "dqn", "time"), []))
     if not t or not ipc:
         return []
     per = ", ".join(
@@ -419,13 +425,6 @@ def run_indices(tr: dict[str, np.ndarray], dt: float) -> list[dict[str, float]]:
     return per if task_done(tr) else per[:-1]
 
 
-def _finite_mean(values) -> float:
-    """Mean of the finite values (NaN marks a target or seed that reached nothing)."""
-    v = np.asarray(values, np.float64)
-    v = v[np.isfinite(v)]
-    return float(v.mean()) if v.size else float("nan")
-
-
 def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, list]:
     """Rows of one seed's eight single-target runs and the runs that missed."""
     base = {"table": "one-target", "env": arena, "agent": method, "seed": seed}
@@ -443,7 +442,7 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
         else:
             misses.append(_miss(arena, method, seed, "one-target", f"target at {b:g} deg", tr))
     for k in INDEX_KEYS:
-        rows.append({**base, "metric": k, "value": _finite_mean([r[k] for r in reached])})
+        rows.append({**base, "metric": k, "value": finite_mean([r[k] for r in reached])})
     rows.append({**base, "metric": "reached", "value": len(reached) / len(bearings)})
     return rows, misses
 
@@ -457,7 +456,7 @@ def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
         value = per[i]["time"] if i < len(per) else float("nan")
         rows.append({**base, "metric": f"time_tp{i + 1}", "value": value})
     for k in INDEX_KEYS:
-        rows.append({**base, "metric": k, "value": _finite_mean([r[k] for r in per])})
+        rows.append({**base, "metric": k, "value": finite_mean([r[k] for r in per])})
     success = task_done(tr)
     total = dict.fromkeys(INDEX_KEYS, float("nan"))
     if success:
@@ -768,7 +767,7 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
     for task in TASKS:
         for arena in ARENAS:
             means = {
-                (m, k): _finite_mean(g.get((task, arena, m, k), []))
+                (m, k): finite_mean(g.get((task, arena, m, k), []))
                 for m in METHODS[arena]
                 for k in (*metrics, "reached", "success")
             }
