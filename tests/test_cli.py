@@ -43,8 +43,19 @@ def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("cli") / "run"
     r = rovernav(
         # TINY split over two --set flags: a repeated flag adds to the first.
-        "train", ENV, "dqn-her", "--seeds", 2, "--out", out, "--episodes", 50, "--quiet",
-        *TINY[:3], "--set", *TINY[3:],
+        "train",
+        ENV,
+        "dqn-her",
+        "--seeds",
+        2,
+        "--out",
+        out,
+        "--episodes",
+        50,
+        "--quiet",
+        *TINY[:3],
+        "--set",
+        *TINY[3:],
     )
     assert r.returncode == 0, r.stderr
     assert "greedy evaluation" in r.stdout
@@ -57,7 +68,18 @@ def test_repeated_list_flags_are_merged():
     argv = ["train", "E", "A", "--set", "a=1", "--env-set", "x=1", "--seeds", "2"]
     argv += ["--set", "b=2", "c=3", "--env-set=y=2"]
     assert _merge_repeated(argv) == [
-        "train", "E", "A", "--set", "a=1", "b=2", "c=3", "--env-set", "x=1", "y=2", "--seeds", "2"
+        "train",
+        "E",
+        "A",
+        "--set",
+        "a=1",
+        "b=2",
+        "c=3",
+        "--env-set",
+        "x=1",
+        "y=2",
+        "--seeds",
+        "2",
     ]
     assert _merge_repeated(["--set=a=1", "--set", "b=2"]) == ["--set", "a=1", "b=2"]
 
@@ -106,10 +128,17 @@ def test_eval_run_and_controller_json(run_dir):
 def test_render_gif(run_dir, tmp_path):
     import imageio.v3 as iio
 
-    for args in (["--run", run_dir], ["--env", ENV, "--controller", "astar"]):
+    for args in (
+        ["--run", run_dir],
+        ["--env", ENV, "--controller", "astar"],
+        ["--env", "rovernav/Mars-10x10-MultiGoal-v0", "--controller", "astar"],
+        ["--env", "rovernav/KheperaPositionContinuous-v0", "--controller", "ipc"],
+    ):
         out = tmp_path / "ep.gif"
         r = rovernav("render", *args, "--out", out)
-        assert r.returncode == 0, r.stderr
+        assert r.returncode == 0, (args, r.stderr)
+        # The controllers reach their goals (the fixture's tiny run need not).
+        assert "success" in r.stdout or args[0] == "--run", r.stdout
         frames = iio.imread(out, index=None)
         assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.shape[-1] in (3, 4)
 
@@ -125,6 +154,20 @@ BAD = [
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),
+    (["eval", "--env", ENV, "--controller", "ipc"], "drives the Khepera position envs"),
+    (["eval", "--env", "rovernav/KheperaPosition-v0", "--controller", "villela"], "discrete"),
+    (
+        [
+            "render",
+            "--env",
+            "rovernav/KheperaPositionContinuous-v0",
+            "--controller",
+            "astar",
+            "--out",
+            "x.gif",
+        ],
+        "plans on the Mars grid envs",
+    ),
     (["eval", "--run", "/nonexistent/run"], "not a rovernav run"),
     (["render", "--env", ENV, "--controller", "astar", "--out", "x.mp4"], ".gif"),
 ]

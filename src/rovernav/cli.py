@@ -252,7 +252,7 @@ def _controller(env_id: str, name: str, overrides: dict):
     env, params = build_env(env_id, overrides)
     try:
         return env, params, make_controller(name, env, params)
-    except KeyError as e:
+    except (KeyError, ValueError) as e:  # unknown name, or an env it does not drive
         raise CliError(e.args[0]) from None
 
 
@@ -283,7 +283,7 @@ def cmd_render(a: Render) -> int:
     import jax
 
     from rovernav.agents.common.driver import load_run
-    from rovernav.envs.mars.viewer import write_gif
+    from rovernav.envs.media import write_gif
     from rovernav.evaluation.rollout import record_episode
 
     if Path(a.out).suffix.lower() != ".gif":
@@ -309,11 +309,19 @@ def cmd_render(a: Render) -> int:
 
 
 def episode_frames(env, params, rec) -> list:
-    """RGB frames of a recorded episode: the start, then one per step until it ended."""
+    """RGB frames of a recorded episode: the start, then one per step until it ended (the
+    Khepera position worlds: one per 10 steps, half a second of robot time)."""
     import jax
+
+    from rovernav.envs.position import PositionEnv
 
     first = rec["first_state"]
     n = int(rec["steps"])
+    if isinstance(env, PositionEnv):
+        from rovernav.envs.position.viewer import episode_frames as position_frames
+
+        states = jax.tree.map(lambda x: x[:n], rec["states"])
+        return position_frames(env, params, first, states)
     states = [first] + [jax.tree.map(lambda x, i=i: x[i], rec["states"]) for i in range(n)]
     path = []
     frames = []

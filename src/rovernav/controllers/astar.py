@@ -4,7 +4,9 @@ The search runs backwards, from the goal towards the rover, with the consistent 
 (Manhattan for 4 moves, Chebyshev for 8). With a consistent heuristic every expanded cell
 has its exact cost-to-goal ``g``, and so does the neighbour it was reached from; the rover
 therefore follows the chain of expanded cells by stepping to the neighbour of least ``g``,
-and the plan computed once per episode (``Policy.begin``) serves every step.
+and the plan computed once per episode (``Policy.begin``) serves every step. On the
+multi-goal worlds the plan is the shortest tour: BFS distance maps from every goal and the
+visiting order of least total length, then down the map of the next goal in that order.
 """
 
 from __future__ import annotations
@@ -63,8 +65,17 @@ def astar_cost_to_go(obstacles: jax.Array, goal: jax.Array, source: jax.Array, m
 
 
 def astar_policy(env, env_params) -> Policy:
-    """A* over ``env.obstacles(state)``; reads the privileged env state by design."""
-    moves = env.moves
+    """A* over ``env.obstacles(state)``; reads the privileged env state by design.
+    Raises ``ValueError`` for an env that is not a grid world (no ``moves``)."""
+    moves = getattr(env, "moves", None)
+    if moves is None:
+        raise ValueError(
+            f"controller 'astar' plans on the Mars grid envs (rovernav/Mars-*), "
+            f"not {getattr(env, 'name', type(env).__name__)!r}"
+        )
+
+    if hasattr(env, "n_goals"):
+        return _tour_policy(env, env_params, moves)
 
     def init(key, params):
         h, w = env.height, env.width
@@ -74,12 +85,47 @@ def astar_policy(env, env_params) -> Policy:
         return astar_cost_to_go(env.obstacles(state, env_params), state.goal, state.pos, moves)
 
     def act(carry, obs, state, key):
-        h, w = carry.shape
-        nb = state.pos[None, :] + moves
-        inside = (nb[:, 0] >= 0) & (nb[:, 0] < h) & (nb[:, 1] >= 0) & (nb[:, 1] < w)
-        r = jnp.clip(nb[:, 0], 0, h - 1)
-        q = jnp.clip(nb[:, 1], 0, w - 1)
-        cost = jnp.where(inside, carry[r, q], INF * 2)
-        return jnp.argmin(cost).astype(jnp.int32), carry
+        return _descend(carry, state.pos, moves), carry
+
+    return Policy(name="astar", init=init, act=act, begin=begin)
+
+
+def _descend(cost_to_go: jax.Array, pos: jax.Array, moves: jax.Array) -> jax.Array:
+    """The move to the neighbour of least cost-to-go (cells off the map: never)."""
+    h, w = cost_to_go.shape
+    nb = pos[None, :] + moves
+    inside = (nb[:, 0] >= 0) & (nb[:, 0] < h) & (nb[:, 1] >= 0) & (nb[:, 1] < w)
+    r = jnp.clip(nb[:, 0], 0, h - 1)
+    q = jnp.clip(nb[:, 1], 0, w - 1)
+    cost = jnp.where(inside, cost_to_go[r, q], INF * 2)
+    return jnp.argmin(cost).astype(jnp.int32)
+
+
+def _tour_policy(env, env_params, moves) -> Policy:
+    """The multi-goal worlds' full-map upper bound: at the start, BFS distance maps from
+    every goal and the shortest tour's visiting order (the one the env's ``shortest``, the
+    SPL reference, is the length of); then down the distance map of the next unvisited
+    goal in that order."""
+    from rovernav.envs.mars.generator import bfs_distance
+    from rovernav.envs.mars.multigoal import best_tour
+
+    k = env.n_goals
+
+    def init(key, params):
+        h, w = env.height, env.width
+        return jnp.full((k, h, w), INF, jnp.int32), jnp.arange(k, dtype=jnp.int32)
+
+    def begin(carry, obs, state):
+        free = ~env.obstacles(state, env_params)
+        maps = jax.vmap(lambda g: bfs_distance(free, g))(state.goals)  # (K, H, W): to goal j
+        from_start = maps[:, state.pos[0], state.pos[1]][None]  # (1, K)
+        between = maps[:, state.goals[:, 0], state.goals[:, 1]].T  # (K, K): goal i -> goal j
+        _, order = best_tour(jnp.concatenate([from_start, between], axis=0))
+        return maps, order
+
+    def act(carry, obs, state, key):
+        maps, order = carry
+        nxt = order[jnp.argmin(state.visited[order])]  # first unvisited in tour order
+        return _descend(maps[nxt], state.pos, moves), carry
 
     return Policy(name="astar", init=init, act=act, begin=begin)

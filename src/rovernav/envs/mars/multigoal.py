@@ -102,11 +102,19 @@ def shortest_tour(dist_from: jax.Array) -> jax.Array:
     ``i + 1`` goal i -> goal j. The orders are enumerated statically (K <= 8 keeps it small
     enough for K = 3's six orders to be free).
     """
+    return best_tour(dist_from)[0]
+
+
+def best_tour(dist_from: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(length, order)`` of the shortest tour: int32 ``()`` and the goals' indices in
+    visiting order, int32 ``(K,)`` (``dist_from`` as in ``shortest_tour``)."""
     k = dist_from.shape[1]
     perms = np.array(list(itertools.permutations(range(k))), np.int32)  # (P, K)
     first = dist_from[0, perms[:, 0]]
     rest = dist_from[perms[:, :-1] + 1, perms[:, 1:]].sum(axis=1) if k > 1 else 0
-    return jnp.min(first + rest)
+    lengths = first + rest
+    best = jnp.argmin(lengths)
+    return lengths[best], jnp.asarray(perms)[best]
 
 
 class MarsMultiEnv(MarsEnv):
