@@ -61,7 +61,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges
+from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -174,11 +174,11 @@ class DDPGConfig:
 
     @property
     def blocks_per_chunk(self) -> int:
-        return max(1, math.ceil(self.chunk_steps / self.steps_per_block))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
 
     @property
     def num_chunks(self) -> int:
-        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.steps_per_block)))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[0]
 
 
 #: The agent names the CLI knows and the config they start from.

@@ -28,9 +28,9 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges
+from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
 from rovernav.agents.common.networks import MLP, clipped_adam
-from rovernav.envs.core import Dict
+from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
@@ -109,11 +109,11 @@ class DQNConfig:
 
     @property
     def blocks_per_chunk(self) -> int:
-        return max(1, math.ceil(self.chunk_steps / self.steps_per_block))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
 
     @property
     def num_chunks(self) -> int:
-        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.steps_per_block)))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[0]
 
 
 #: The agent names the CLI knows and the config they start from.
@@ -150,7 +150,13 @@ class DQN:
         self.goal_env = isinstance(obs_space, Dict)
         if config.variant in ("her", "shape") and not self.goal_env:
             raise ConfigError(f"variant {config.variant!r} needs a goal-conditioned env")
-        self.n_actions = env.action_space(env_params).n
+        space = env.action_space(env_params)
+        if not isinstance(space, Discrete):
+            raise ConfigError(
+                f"DQN needs a discrete action space; {getattr(env, 'name', env)!r} has "
+                f"{type(space).__name__} (use an id without 'Continuous', or ddpg)"
+            )
+        self.n_actions = space.n
         self.net = MLP(tuple(config.hidden), self.n_actions)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)

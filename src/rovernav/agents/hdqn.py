@@ -54,7 +54,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges
+from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -172,7 +172,7 @@ class HDQNConfig:
 
     @property
     def blocks_per_chunk(self) -> int:
-        return max(1, math.ceil(self.chunk_steps / self.num_envs))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.num_envs)[1]
 
     @property
     def steps_per_block(self) -> int:
@@ -180,7 +180,7 @@ class HDQNConfig:
 
     @property
     def num_chunks(self) -> int:
-        return max(1, math.ceil(self.total_steps / (self.blocks_per_chunk * self.num_envs)))
+        return chunk_plan(self.total_steps, self.chunk_steps, self.num_envs)[0]
 
 
 AGENTS = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import typing
 from typing import Any, TypeVar
 
@@ -12,6 +13,19 @@ T = TypeVar("T")
 
 class ConfigError(ValueError):
     """A config key or value a user gave that cannot be used (message names it)."""
+
+
+def chunk_plan(total_steps: int, chunk_steps: int, steps_per_block: int) -> tuple[int, int]:
+    """``(num_chunks, blocks_per_chunk)`` of a run: ``ceil(total / chunk)`` chunks of equal
+    length, together the fewest whole blocks that reach ``total_steps``, rounded up to a
+    multiple of the chunk count. A run trains ``total_steps`` env steps plus less than one
+    block per chunk (before, a chunk was always ``chunk_steps`` long, and ``--steps 3000``
+    with 20,000-step chunks trained 20,000); where ``chunk_steps`` divides ``total_steps``
+    and ``steps_per_block`` divides ``chunk_steps`` the chunks are exactly ``chunk_steps``."""
+    total_blocks = max(1, math.ceil(total_steps / steps_per_block))
+    chunks = max(1, math.ceil(total_steps / chunk_steps))
+    chunks = min(chunks, total_blocks)
+    return chunks, math.ceil(total_blocks / chunks)
 
 
 def _coerce(name: str, typ: Any, value: Any) -> Any:

@@ -139,6 +139,9 @@ class Run:
             self.cfg = config_from_dict(
                 self.spec.config_cls, rc.agent_config, self.spec.base_config
             )
+            # The agent's own checks of the env (action space, goal form) before any folder
+            # is looked at; building it is cheap, ``prepare`` builds it again on the bank.
+            self.spec.make_train(self.cfg, self.env, self.eval_params)
         except ConfigError as e:
             raise UserError(str(e)) from None
         self.train_params = self.eval_params
