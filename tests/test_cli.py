@@ -230,3 +230,20 @@ def test_unknown_config_key_in_file(tmp_path):
     r = rovernav("train", ENV, "dqn", "--config", cfg, "--out", out)
     assert r.returncode == 2 and "unknown config key 'warp_speed'" in r.stderr
     assert not out.exists()
+
+
+def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path):
+    f = tmp_path / "notes.txt"
+    f.write_text("mine")
+    (tmp_path / "d.gif").mkdir()
+    for args, needle in [
+        (["train", ENV, "dqn", "--out", f], "is a file, not a folder"),
+        (["train", ENV, "dqn", "--out", f / "run"], "is a file, not a folder"),
+        (["reproduce", "gdh-dqn", "--quick", "--out", f], "is a file, not a folder"),
+        (["render", "--env", ENV, "--controller", "astar", "--out", tmp_path / "d.gif"], "folder"),
+        (["render", "--env", ENV, "--controller", "astar", "--out", f / "x.gif"], "a file"),
+    ]:
+        r = rovernav(*args, cwd=tmp_path)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and needle in lines[0], (args, r.stderr)
+    assert f.read_text() == "mine" and not any((tmp_path / "d.gif").iterdir())

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import sys
 from contextlib import redirect_stderr
 from dataclasses import dataclass
@@ -194,10 +195,29 @@ def _agent_overrides(a: Train) -> dict:
     return values
 
 
+def _check_writable(path: Path, folder: bool) -> None:
+    """Refuse an output path that cannot be written, before any work: a folder that is a
+    file, a file that is a folder, or a parent on the way that is a file."""
+    path = Path(path)
+    if path.exists():
+        if folder and not path.is_dir():
+            raise CliError(f"--out {path} is a file, not a folder")
+        if not folder and path.is_dir():
+            raise CliError(f"--out {path} is a folder, not a file")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise CliError(f"--out {path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK):
+        raise CliError(f"--out {path}: {parent} is not writable")
+
+
 def cmd_train(a: Train) -> int:
     from rovernav.agents.common.driver import RunConfig, train
 
     out = a.out or Path("runs") / f"{a.env.replace('/', '_')}-{a.agent}"
+    _check_writable(out, folder=True)
     rc = RunConfig(
         env_id=a.env,
         agent=a.agent,
@@ -288,6 +308,7 @@ def cmd_render(a: Render) -> int:
 
     if Path(a.out).suffix.lower() != ".gif":
         raise CliError(f"--out must name a .gif file, got {a.out}")
+    _check_writable(Path(a.out), folder=False)
     _check_source(a.run, a.controller, a.env)
     if a.run is not None:
         run, state, _ = load_run(a.run)
@@ -344,6 +365,7 @@ def cmd_reproduce(a: Reproduce) -> int:
         raise CliError(f"--seeds must be >= 1, got {a.seeds}")
     module = importlib.import_module(STUDIES[a.study][0])
     out = a.out or Path("results") / (a.study + ("-quick" if a.quick else ""))
+    _check_writable(out, folder=True)
     module.reproduce(out, a.seeds, a.quick, a.ray, progress=not a.quiet)
     return 0
 
@@ -440,6 +462,10 @@ def main(argv: list[str] | None = None) -> int:
         raise CliError("no command given (see rovernav --help)")
     except (CliError, UserError) as e:
         print(f"rovernav: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a file system error the checks above did not foresee
+        where = f": {e.filename}" if e.filename else ""
+        print(f"rovernav: error: {e.strerror or e}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rovernav: interrupted", file=sys.stderr)
