@@ -172,21 +172,14 @@ def test_low_level_explores_on_its_own_schedule():
     """The low level's epsilon follows ``lo_exploration_fraction``, not the high level's."""
     env = MarsMultiEnv(5, 5, n_goals=2)
     cfg = HDQNConfig(
-        total_steps=8_000,
-        num_envs=8,
-        chunk_steps=2_000,
-        exploration_fraction=0.5,
-        lo_exploration_fraction=0.05,
-        scene_bank=0,
-        hidden=(16,),
-        hi_hidden=(16,),
+        total_steps=8_000, num_envs=8, chunk_steps=2_000, exploration_fraction=0.5,
+        lo_exploration_fraction=0.05, scene_bank=0, hidden=(16,), hi_hidden=(16,),
     )
     ag = make_train(cfg, env, env.default_params)
     blocks = cfg.num_chunks * cfg.blocks_per_chunk  # 1,000 blocks of 8 env steps
     lo_end, hi_end = int(0.05 * blocks), int(0.5 * blocks)
     assert float(ag.lo_eps(lo_end)) == 0.0 and float(ag.eps(lo_end)) == pytest.approx(0.9)
     assert float(ag.eps(hi_end)) == 0.0
-
     # With the high level fully random and the low level greedy, every low-level action
     # written to replay is the low-level greedy action for the chosen subgoal.
     @jax.jit

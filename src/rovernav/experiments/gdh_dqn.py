@@ -119,7 +119,9 @@ def cells(seeds: int, quick: bool) -> list[Cell]:
         ("multi-goal", MULTI_ENVS, MULTI_AGENTS),
     ):
         for size in sizes:
-            cfg: dict[str, Any] = dict(QUICK) if quick else {"total_steps": FULL_STEPS[table, size]}
+            cfg: dict[str, Any] = (
+                dict(QUICK) if quick else {"total_steps": FULL_STEPS[table, size]}
+            )
             for agent in agents:
                 out.append(
                     Cell(
