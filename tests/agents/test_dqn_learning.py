@@ -81,3 +81,14 @@ def test_resume_is_exact(tmp_path):
     assert json_safe(full["per_seed"]) == json_safe(resumed["per_seed"])
     rows = (tmp_path / "part" / "metrics.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3 * 2  # header + 3 chunks x 2 seeds, no duplicates
+    # Killed before its first checkpoint (config.json and the metrics header written, no
+    # chunk done): --resume starts over, to the same weights and evaluation.
+    none = train(RunConfig(**rc), tmp_path / "none", progress=False, max_chunks=0)
+    assert none["stopped_at_chunk"] == -1 and not (tmp_path / "none" / "checkpoint.npz").exists()
+    again = train(RunConfig(**rc), tmp_path / "none", resume=True, progress=False)
+    _, s_none, _ = load_run(tmp_path / "none")
+    for a, b in zip(jax.tree.leaves(s_full.params), jax.tree.leaves(s_none.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert json_safe(full["per_seed"]) == json_safe(again["per_seed"])
+    rows = (tmp_path / "none" / "metrics.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 3 * 2

@@ -361,10 +361,15 @@ def train(
                         f"run's saved {f.name}={getattr(run.cfg, f.name)!r}"
                     )
         rc = saved
-        state, meta = _restore(run, out)
-        start_chunk = int(meta["chunk"]) + 1
-        elapsed0 = float(meta.get("wall_clock_s", 0.0))
-        run.prepare()
+        if (out / "checkpoint.npz").exists():
+            state, meta = _restore(run, out)
+            start_chunk = int(meta["chunk"]) + 1
+            elapsed0 = float(meta.get("wall_clock_s", 0.0))
+            run.prepare()
+        else:  # killed before its first checkpoint: nothing trained yet, start over
+            run.prepare()
+            state = run.init(run.seed_keys())
+            elapsed0 = 0.0
     else:
         run = Run(rc)  # validates env, agent and config before the folder is looked at
         if out.exists() and any(out.iterdir()):
@@ -390,7 +395,7 @@ def train(
             csv.DictWriter(f, fieldnames=METRICS_FIELDS).writeheader()
 
     curve_path = out / "curve.npz"
-    curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if resume else None
+    curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if start_chunk else None
 
     t0 = time.perf_counter()
     stop = n_chunks if max_chunks is None else min(n_chunks, start_chunk + max_chunks)
