@@ -61,14 +61,14 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
+from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
-class DDPGConfig:
+class DDPGConfig(ChunkedBudget):
     """DDPG hyperparameters; defaults are the authors' public script's (see module doc)."""
 
     total_steps: int = 800_000
@@ -171,14 +171,6 @@ class DDPGConfig:
     @property
     def steps_per_block(self) -> int:
         return self.num_envs * self.train_freq
-
-    @property
-    def blocks_per_chunk(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
-
-    @property
-    def num_chunks(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[0]
 
 
 #: The agent names the CLI knows and the config they start from.

@@ -28,14 +28,14 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
+from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(ChunkedBudget):
     """DQN-family hyperparameters; defaults are the paper's where it gives them."""
 
     variant: Literal["dqn", "shape", "her"] = "dqn"
@@ -106,14 +106,6 @@ class DQNConfig:
     @property
     def steps_per_block(self) -> int:
         return self.num_envs * self.train_freq
-
-    @property
-    def blocks_per_chunk(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
-
-    @property
-    def num_chunks(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[0]
 
 
 #: The agent names the CLI knows and the config they start from.

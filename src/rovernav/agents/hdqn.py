@@ -54,7 +54,7 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ConfigError, check_ranges, chunk_plan
+from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -65,7 +65,7 @@ MASKED = -1e9
 
 
 @dataclass(frozen=True)
-class HDQNConfig:
+class HDQNConfig(ChunkedBudget):
     """Hyperparameters of both layers; defaults are the paper's where it gives them."""
 
     variant: Literal["hdqn", "gdh"] = "gdh"
@@ -171,16 +171,8 @@ class HDQNConfig:
             raise ConfigError("hidden widths must be > 0")
 
     @property
-    def blocks_per_chunk(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.num_envs)[1]
-
-    @property
     def steps_per_block(self) -> int:
         return self.num_envs
-
-    @property
-    def num_chunks(self) -> int:
-        return chunk_plan(self.total_steps, self.chunk_steps, self.num_envs)[0]
 
 
 AGENTS = {

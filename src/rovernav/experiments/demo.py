@@ -31,7 +31,7 @@ def main() -> int:
             print(f"reusing the finished run in {run_dir}")
             summary = json.loads((run_dir / "summary.json").read_text())
         else:
-            resume = (run_dir / "checkpoint.npz").exists()
+            resume = (run_dir / "config.json").exists()  # a killed run, checkpoint or not
             print(("resuming" if resume else "training") + f" DQN-HER, 4 seeds -> {run_dir}")
             summary = train(rc, run_dir, resume=resume)
         run, state, _ = load_run(run_dir)

@@ -28,6 +28,19 @@ def chunk_plan(total_steps: int, chunk_steps: int, steps_per_block: int) -> tupl
     return chunks, math.ceil(total_blocks / chunks)
 
 
+class ChunkedBudget:
+    """``num_chunks`` and ``blocks_per_chunk`` of an agent config with ``total_steps``,
+    ``chunk_steps`` and a ``steps_per_block`` property (``chunk_plan``)."""
+
+    @property
+    def num_chunks(self) -> int:
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[0]
+
+    @property
+    def blocks_per_chunk(self) -> int:
+        return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
+
+
 def _coerce(name: str, typ: Any, value: Any) -> Any:
     origin = typing.get_origin(typ)
     if isinstance(typ, str):

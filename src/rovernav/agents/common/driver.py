@@ -361,15 +361,14 @@ def train(
                         f"run's saved {f.name}={getattr(run.cfg, f.name)!r}"
                     )
         rc = saved
-        if (out / "checkpoint.npz").exists():
+        started = (out / "checkpoint.npz").exists()
+        if started:
             state, meta = _restore(run, out)
             start_chunk = int(meta["chunk"]) + 1
             elapsed0 = float(meta.get("wall_clock_s", 0.0))
-            run.prepare()
-        else:  # killed before its first checkpoint: nothing trained yet, start over
-            run.prepare()
-            state = run.init(run.seed_keys())
-            elapsed0 = 0.0
+        run.prepare()
+        if not started:  # killed before its first checkpoint: nothing trained, start over
+            state, elapsed0 = run.init(run.seed_keys()), 0.0
     else:
         run = Run(rc)  # validates env, agent and config before the folder is looked at
         if out.exists() and any(out.iterdir()):
