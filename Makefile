@@ -29,6 +29,7 @@ bench: $(VENV)/.bench
 	$(BIN)/python benchmarks/dqn_update_ceiling.py
 	$(BIN)/python benchmarks/ddpg_training_speed.py
 	$(BIN)/python benchmarks/position_throughput.py
+	$(BIN)/python benchmarks/peak_memory.py
 
 clean:
 	rm -rf $(VENV) demo_out .jax_cache

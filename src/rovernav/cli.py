@@ -34,8 +34,8 @@ class Train:
     """Env id, e.g. rovernav/Mars-10x10-v0 (see `rovernav list`)."""
     agent: tyro.conf.Positional[str]
     """Agent name, e.g. dqn-her."""
-    seeds: int = 1
-    """Independent seeds, trained together (vmapped)."""
+    seeds: int | None = None
+    """Independent seeds, trained together (vmapped); default 1 (with --resume: the run's)."""
     steps: int | None = None
     """Environment steps per seed (default: the agent's total_steps)."""
     out: Path | None = None
@@ -50,8 +50,8 @@ class Train:
     """Agent config overrides, key=value (e.g. --set lr=0.0005 hidden=64,64)."""
     config: Path | None = None
     """JSON file of agent config overrides (applied before --set)."""
-    episodes: int = 1000
-    """Fresh scenes for the final greedy evaluation."""
+    episodes: int | None = None
+    """Fresh scenes for the final greedy evaluation; default 1000 (with --resume: the run's)."""
     quiet: bool = False
     """No progress bar."""
 
@@ -65,9 +65,9 @@ class Eval:
     env: str | None = None
     """Env id (with --controller)."""
     controller: str | None = None
-    """Controller name: random or astar."""
+    """Controller name (see `rovernav list`: random, astar, villela, ipc, ...)."""
     episodes: int = 1000
-    """Fresh scenes to evaluate on."""
+    """Fresh scenes to evaluate on (each seed of a run: the JSON's mean counts them all)."""
     density: float | None = None
     """Obstacle density (with --env)."""
     env_set: tuple[str, ...] = ()
@@ -78,20 +78,20 @@ class Eval:
 
 @dataclass
 class Render:
-    """Write a GIF of one episode of a trained run or a controller."""
+    """Write a GIF, or PNG frames, of one episode of a trained run or a controller."""
 
     out: Path
-    """The GIF to write."""
+    """The GIF to write (FILE.gif), or a new folder to write one PNG per frame into."""
     run: Path | None = None
     """A folder written by `rovernav train` (seed --seed of it acts)."""
     env: str | None = None
     """Env id (with --controller)."""
     controller: str | None = None
-    """Controller name: random or astar."""
+    """Controller name (see `rovernav list`: random, astar, villela, ipc, ...)."""
     seed: int = 0
     """Which trained seed acts, and the scene's key."""
     fps: float = 4.0
-    """Frames per second of the GIF."""
+    """Frames per second of the GIF (> 0)."""
 
 
 @dataclass
@@ -99,7 +99,7 @@ class Reproduce:
     """Reproduce a paper's study: every table, with the paper's figures beside ours."""
 
     study: tyro.conf.Positional[str]
-    """Study name (see STUDIES: gdh-dqn)."""
+    """Study name: gdh-dqn or position-control (see `rovernav list`)."""
     quick: bool = False
     """Fewer seeds and steps, same code path (a few minutes)."""
     seeds: int | None = None
@@ -177,13 +177,16 @@ def _agent_overrides(a: Train) -> dict:
     values: dict = {}
     if a.config is not None:
         try:
-            values.update(json.loads(Path(a.config).read_text()))
+            given = json.loads(Path(a.config).read_text())
         except FileNotFoundError:
             raise CliError(f"--config: no such file {a.config}") from None
-        except ValueError as e:
+        except (ValueError, UnicodeDecodeError) as e:
             raise CliError(f"--config: {a.config} is not valid JSON ({e})") from None
-        if not isinstance(values, dict):
-            raise CliError(f"--config: {a.config} must hold a JSON object")
+        if not isinstance(given, dict):
+            names = {list: "an array", str: "a string", bool: "a boolean", type(None): "null"}
+            kind = names.get(type(given), "a number")
+            raise CliError(f"--config: {a.config} must hold a JSON object, not {kind}")
+        values.update(given)
     try:
         values.update(parse_overrides(a.set))
     except ConfigError as e:
@@ -218,13 +221,14 @@ def cmd_train(a: Train) -> int:
 
     out = a.out or Path("runs") / f"{a.env.replace('/', '_')}-{a.agent}"
     _check_writable(out, folder=True)
+    # On --resume an option not given is None: the run's saved value (one given must match).
     rc = RunConfig(
         env_id=a.env,
         agent=a.agent,
-        seeds=a.seeds,
+        seeds=a.seeds if a.seeds is not None or a.resume else 1,
         agent_config=_agent_overrides(a),
         env_params=_env_overrides(a.density, a.env_set),
-        eval_episodes=a.episodes,
+        eval_episodes=a.episodes if a.episodes is not None or a.resume else 1000,
     )
     summary = train(rc, out, resume=a.resume, progress=not a.quiet)
     _print_table(f"{a.agent} on {a.env}: greedy evaluation", {a.agent: summary["mean"]})
@@ -282,6 +286,8 @@ def cmd_eval(a: Eval) -> int:
     if a.episodes < 1:
         raise CliError(f"--episodes must be >= 1, got {a.episodes}")
     _check_source(a.run, a.controller, a.env)
+    if a.run is not None and (a.density is not None or a.env_set):
+        raise CliError("--density and --env-set go with --env; a --run is evaluated on its own env")
     if a.run is not None:
         run, state, _ = load_run(a.run)
         run.rc.eval_episodes = a.episodes
@@ -303,12 +309,20 @@ def cmd_render(a: Render) -> int:
     import jax
 
     from rovernav.agents.common.driver import load_run
-    from rovernav.envs.media import write_gif
+    from rovernav.envs.media import frame_ms, write_frames, write_gif
     from rovernav.evaluation.rollout import record_episode
 
-    if Path(a.out).suffix.lower() != ".gif":
-        raise CliError(f"--out must name a .gif file, got {a.out}")
-    _check_writable(Path(a.out), folder=False)
+    suffix = Path(a.out).suffix.lower()
+    as_gif = suffix == ".gif"
+    if not as_gif and suffix:
+        raise CliError(f"--out must name a .gif file or a folder for PNG frames, got {a.out}")
+    try:
+        frame_ms(a.fps)
+    except ValueError as e:
+        raise CliError(f"--{e}") from None
+    _check_writable(Path(a.out), folder=not as_gif)
+    if not as_gif and Path(a.out).exists() and any(Path(a.out).iterdir()):
+        raise CliError(f"--out {a.out} is not empty; name a new or empty folder for the frames")
     _check_source(a.run, a.controller, a.env)
     if a.run is not None:
         run, state, _ = load_run(a.run)
@@ -323,7 +337,10 @@ def cmd_render(a: Render) -> int:
     rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)
     frames = episode_frames(env, params, rec)
-    write_gif(frames, a.out, fps=a.fps)
+    if as_gif:
+        write_gif(frames, a.out, fps=a.fps)
+    else:
+        write_frames(frames, a.out)
     outcome = "success" if rec["success"] else ("collision" if rec["collision"] else "timeout")
     print(f"wrote {a.out} ({len(frames)} frames, {outcome} in {int(rec['steps'])} steps)")
     return 0

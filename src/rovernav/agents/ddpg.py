@@ -61,7 +61,13 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
+from rovernav.agents.common.config import (
+    ChunkedBudget,
+    ConfigError,
+    check_ranges,
+    check_replay,
+    check_widths,
+)
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -156,17 +162,13 @@ class DDPGConfig(ChunkedBudget):
             raise ConfigError(f"noise must be 'ou' or 'gaussian', got {self.noise!r}")
         if any(s not in ("sigmoid", "tanh") for s in self.squash):
             raise ConfigError(f"squash entries must be 'sigmoid' or 'tanh', got {self.squash}")
-        for name in ("actor_hidden", "critic_hidden"):
-            widths = getattr(self, name)
-            if not widths or any(h <= 0 for h in widths):
-                raise ConfigError(f"{name} needs one or more widths > 0, got {widths}")
+        check_widths(self, "actor_hidden", "critic_hidden")
         if not 0 <= self.critic_action_layer <= len(self.critic_hidden):
             raise ConfigError(
                 f"critic_action_layer must be in [0, {len(self.critic_hidden)}] "
                 f"(len(critic_hidden)), got {self.critic_action_layer}"
             )
-        if self.buffer_size < self.num_envs:
-            raise ConfigError("buffer_size must be at least num_envs")
+        check_replay(self)
 
     @property
     def steps_per_block(self) -> int:

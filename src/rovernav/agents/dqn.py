@@ -28,7 +28,13 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
+from rovernav.agents.common.config import (
+    ChunkedBudget,
+    ConfigError,
+    check_ranges,
+    check_replay,
+    check_widths,
+)
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -94,14 +100,12 @@ class DQNConfig(ChunkedBudget):
                 "chunk_steps",
                 "lr",
             ),
-            nonnegative=("gradient_steps", "her_k", "scene_bank"),
+            nonnegative=("gradient_steps", "her_k", "scene_bank", "learning_starts"),
             unit=("eps_start", "eps_end", "exploration_fraction"),
             discount=("gamma",),
         )
-        if self.buffer_size < self.num_envs:
-            raise ConfigError("buffer_size must be at least num_envs")
-        if any(h <= 0 for h in self.hidden):
-            raise ConfigError(f"hidden widths must be > 0, got {self.hidden}")
+        check_replay(self)
+        check_widths(self, "hidden")
 
     @property
     def steps_per_block(self) -> int:

@@ -54,7 +54,13 @@ import optax
 from flax import struct
 
 from rovernav.agents.common import replay
-from rovernav.agents.common.config import ChunkedBudget, ConfigError, check_ranges
+from rovernav.agents.common.config import (
+    ChunkedBudget,
+    ConfigError,
+    check_ranges,
+    check_replay,
+    check_widths,
+)
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -161,14 +167,13 @@ class HDQNConfig(ChunkedBudget):
                 "her_k",
                 "scene_bank",
                 "option_steps",
+                "learning_starts",
             ),
             unit=("eps_start", "eps_end", "exploration_fraction", "lo_exploration_fraction"),
             discount=("gamma",),
         )
-        if self.buffer_size < self.num_envs:
-            raise ConfigError("buffer_size must be at least num_envs")
-        if any(h <= 0 for h in (*self.hidden, *self.hi_hidden)):
-            raise ConfigError("hidden widths must be > 0")
+        check_replay(self)
+        check_widths(self, "hidden", "hi_hidden")
 
     @property
     def steps_per_block(self) -> int:

@@ -153,18 +153,22 @@ def coerce_overrides(
 ) -> dict[str, Any]:
     """``overrides`` for the params dataclass ``base``, typed like its defaults.
 
-    Unknown keys and values that do not fit a bool / int / float field raise ``error``
-    naming the key (strings from the command line are accepted). Keys in ``raw``, and
-    fields of other types, are passed through for the env to check.
+    Unknown keys, values that do not fit a bool / int / float field, and non-finite
+    floats (NaN, inf) raise ``error`` naming the key (strings from the command line are
+    accepted). Keys in ``raw`` are passed through for the env to check. A field of any
+    other type (e.g. the scene bank the driver attaches) is internal: setting it raises.
     """
     fields = base.__dataclass_fields__
+    settable = [k for k in fields if k in raw or type(getattr(base, k)) in (bool, int, float)]
     unknown = set(overrides) - set(fields)
     if unknown:
-        known = ", ".join(sorted(fields))
+        known = ", ".join(sorted(settable))
         raise error(f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})")
     typed = {}
     for k, v in overrides.items():
         kind = type(getattr(base, k))
+        if k not in settable:
+            raise error(f"env parameter {k!r} is internal and cannot be set")
         if k in raw:
             typed[k] = v
         elif kind is bool:
@@ -180,8 +184,8 @@ def coerce_overrides(
                 if kind is int and not fv.is_integer():
                     raise ValueError(v)
                 typed[k] = kind(fv)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise error(f"env parameter {k!r}: cannot use {v!r} as {kind.__name__}") from None
-        else:
-            typed[k] = v
+            if not np.isfinite(fv):
+                raise error(f"env parameter {k!r} must be finite, got {v!r}")
     return typed

@@ -37,6 +37,18 @@ def _py_info(info: dict) -> dict:
     return out
 
 
+def _check_discrete(space: gym.Space, actions) -> None:
+    """A ``Discrete(n)`` action (or batch of them) must be integers in ``[0, n)``: the jitted
+    step would otherwise index out of range without a word (JAX clamps). Continuous
+    actions are the env's to clip (see its docstring)."""
+    if not isinstance(space, gym.spaces.Discrete):
+        return
+    a = np.asarray(actions)
+    lo, n = int(space.start), int(space.n)
+    if not (a.dtype.kind in "iu" and np.all((a >= lo) & (a < lo + n))):
+        raise ValueError(f"action {actions!r} is not in {space} (an integer in [{lo}, {lo + n}))")
+
+
 class GymEnv(gym.Env):
     """One functional env as a ``gymnasium.Env`` (jitted reset/step, numpy in and out)."""
 
@@ -67,6 +79,7 @@ class GymEnv(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
+        _check_discrete(self.action_space, action)
         self._key, k = jax.random.split(self._key)
         obs, self._state, r, term, trunc, info = self._step(
             k, self._state, jnp.asarray(action), self.params
@@ -125,6 +138,7 @@ class GymVectorEnv(VectorEnv):
         return _np(obs), {}
 
     def step(self, actions):
+        _check_discrete(self.single_action_space, actions)
         self._key, k = jax.random.split(self._key)
         obs, self._state, r, term, trunc, info = self._step(
             k, self._state, jnp.asarray(actions), self.params

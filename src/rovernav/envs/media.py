@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,11 +19,30 @@ def write_png(frame: np.ndarray, path: str | Path) -> Path:
     return path
 
 
-def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0) -> Path:
-    """Write ``frames`` (same shape) as a looping GIF at ``fps`` frames per second."""
-    import imageio.v2 as imageio
+def frame_ms(fps: float) -> int:
+    """Milliseconds each GIF frame shows at ``fps`` (GIF stores hundredths of a second, so
+    the value is rounded to 10 ms); ``ValueError`` unless ``fps`` is finite and > 0."""
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
+    return max(10, 10 * round(100.0 / fps))
 
+
+def write_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 4.0) -> Path:
+    """Write ``frames`` (same shape) as a looping GIF at ``fps`` frames per second.
+
+    Pillow, which writes the GIF, takes each frame's duration in milliseconds (an earlier
+    version passed ``1 / fps`` seconds here, which it stored as 0: viewers played the
+    frames as fast as they could)."""
+    import imageio.v3 as iio
+
+    ms = frame_ms(fps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(path, list(frames), duration=1.0 / fps, loop=0)
+    iio.imwrite(path, np.stack(list(frames)), duration=ms, loop=0)
     return path
+
+
+def write_frames(frames: Sequence[np.ndarray], folder: str | Path) -> list[Path]:
+    """Write ``frames`` as ``frame-0000.png``, ``frame-0001.png``, ... in ``folder``."""
+    folder = Path(folder)
+    return [write_png(f, folder / f"frame-{i:04d}.png") for i, f in enumerate(frames)]

@@ -25,8 +25,9 @@ from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
     cell_wall,
+    check_cells,
     check_output,
-    check_ray_address,
+    ray_session,
     run_cells,
 )
 
@@ -344,14 +345,14 @@ def reproduce(
         raise UserError(f"--seeds must be >= 1, got {n}")
     settings = {"study": NAME, "quick": quick, "seeds": n}
     check_output(out, settings)
-    if ray_address is not None:
-        check_ray_address(ray_address)
     cell_list = cells(n, quick)
-    out.mkdir(parents=True, exist_ok=True)
-    if not (out / "study.json").exists():
-        (out / "study.json").write_text(json.dumps(settings) + "\n")
+    check_cells(out, cell_list)
     t0 = time.perf_counter()
-    run_cells(cell_list, out, ray_address, progress=progress)
+    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
+        out.mkdir(parents=True, exist_ok=True)
+        if not (out / "study.json").exists():
+            (out / "study.json").write_text(json.dumps(settings) + "\n")
+        run_cells(cell_list, out, ray_address, progress=progress)
     total = time.perf_counter() - t0
     rows, panels, walls = collect(out, cell_list)
     report.write_results_csv(out / "results.csv", rows)

@@ -78,7 +78,13 @@ from rovernav.evaluation.policy import Policy
 from rovernav.evaluation.rollout import record_episode, rollout
 from rovernav.evaluation.stats import finite_mean
 from rovernav.experiments import report
-from rovernav.experiments.runner import Cell, check_output, run_cells
+from rovernav.experiments.runner import (
+    Cell,
+    check_cells,
+    check_output,
+    ray_session,
+    run_cells,
+)
 
 NAME = "position-control"
 ARENAS = ("free", "obstacles")
@@ -1062,10 +1068,13 @@ def reproduce(
     settings = {"study": NAME, "quick": quick, "seeds": n}
     check_output(out, settings)
     cell_list = cells(n, quick)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "study.json").write_text(json.dumps(settings) + "\n")
+    check_cells(out, cell_list)
     t0 = time.perf_counter()
-    measured = cell_walls(out, run_cells(cell_list, out, ray_address, progress=progress))
+    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "study.json").write_text(json.dumps(settings) + "\n")
+        ran = run_cells(cell_list, out, ray_address, progress=progress)
+    measured = cell_walls(out, ran)
     test = evaluate_methods(out, cell_list)
     train_rows, train_walls, panels = training_rows(out, cell_list, measured)
     rows = test["rows"] + train_rows + fastest_discrete_rows()

@@ -63,6 +63,23 @@ def cell_done(out: Path, cell: Cell) -> bool:
     return (out / "cells" / cell.name / "summary.json").exists()
 
 
+def _check_summary(cell_dir: Path) -> None:
+    """A finished cell's ``summary.json`` must be one the driver wrote: the study reads it
+    (reusing the cell) and would otherwise fail after training the other cells."""
+    path = cell_dir / "summary.json"
+    if not path.exists():
+        return
+    try:
+        summary = json.loads(path.read_text())
+        ok = isinstance(summary, dict) and isinstance(summary.get("per_seed"), list)
+    except (ValueError, UnicodeDecodeError):
+        ok = False
+    if not ok:
+        raise UserError(
+            f"{path} is not a run summary; delete the folder {cell_dir} to train that cell again"
+        )
+
+
 def _as_json(value: Any) -> Any:
     return json.loads(json.dumps(value))
 
@@ -79,6 +96,9 @@ def check_cells(out: Path, cells: list[Cell]) -> None:
             have = json.loads(path.read_text())
         except ValueError:
             raise UserError(f"{path} is not valid JSON; choose another --out") from None
+        if not isinstance(have, dict):
+            raise UserError(f"{path} is not a run config (not a JSON object); choose another --out")
+        _check_summary(out / "cells" / c.name)
         want = _as_json(c.run_config().to_json())
         saved_agent = have.get("agent_config", {})
         diff = sorted(k for k, v in want["agent_config"].items() if saved_agent.get(k) != v)
@@ -123,6 +143,62 @@ def check_ray_address(address: str) -> None:
             pass
     except OSError as e:
         raise UserError(f"--ray: cannot reach a Ray cluster at {address} ({e})") from None
+    _probe_gcs(address, f"{host}:{port}")
+
+
+#: A gRPC method of Ray's GCS (the head node's control service) that ``ray.init`` itself
+#: calls first; any answer from that service, even "unauthenticated", means a Ray head.
+GCS_PROBE = "/ray.rpc.NodeInfoGcsService/GetClusterId"
+
+
+def _probe_gcs(address: str, target: str, timeout: float = 5.0) -> None:
+    """Refuse an address that accepts TCP but is not a Ray head (an HTTP server, a proxy):
+    ``ray.init`` would wait there for minutes, printing warnings, before it gave up."""
+    try:
+        import grpc  # installed with ray
+    except ImportError:
+        return
+    channel = grpc.insecure_channel(target)
+    try:
+        channel.unary_unary(GCS_PROBE)(b"", timeout=timeout)
+    except grpc.RpcError as e:
+        code = e.code()
+        if code in (
+            grpc.StatusCode.UNAVAILABLE,
+            grpc.StatusCode.UNIMPLEMENTED,
+            grpc.StatusCode.DEADLINE_EXCEEDED,
+        ):
+            raise UserError(
+                f"--ray: {address} answers, but not as a Ray cluster's head ({code.name})"
+            ) from None
+    finally:
+        channel.close()
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None):
+    """Ray started (``"local"``) or joined (HOST:PORT) for the ``with`` body and shut down
+    after; nothing for ``None``. Every failure to get there is a ``UserError``, raised
+    before the body runs, so a study writes nothing into its folder when Ray is not there."""
+    if address is None:
+        yield
+        return
+    check_ray_address(address)
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--ray needs the ray package (pip install ray)") from None
+    try:
+        if address == "local":
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        else:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, RuntimeError, ValueError) as e:
+        raise UserError(f"--ray: cannot start or join Ray at {address} ({e})") from None
+    try:
+        yield
+    finally:
+        ray.shutdown()
 
 
 def _train_cell_files(cell_dict: dict[str, Any]) -> dict[str, bytes]:
@@ -217,20 +293,14 @@ def _run_in_process(todo, out, progress, log, walls) -> None:
 
 
 def _run_cells_ray(todo: list[Cell], out: Path, address: str, log) -> dict[str, float]:
-    check_ray_address(address)
+    """The cells as Ray tasks, in the caller's ``ray_session`` or in one of their own."""
     try:
         import ray
     except ImportError:
         raise UserError("--ray needs the ray package (pip install ray)") from None
-    try:
-        if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
-        else:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
-    except (ConnectionError, RuntimeError, ValueError) as e:
-        raise UserError(f"--ray: cannot start or join Ray at {address} ({e})") from None
+    own = contextlib.nullcontext() if ray.is_initialized() else ray_session(address)
     walls: dict[str, float] = {}
-    try:
+    with own:
         task = ray.remote(num_cpus=1, max_retries=1)(_train_cell_files)
         t0 = time.perf_counter()
         refs = {task.remote(asdict(c)): c for c in todo}
@@ -246,6 +316,4 @@ def _run_cells_ray(todo: list[Cell], out: Path, address: str, log) -> dict[str, 
             _write_cell_files(out, c, files)
             walls[c.name] = time.perf_counter() - t0
             log(f"  done    {c.name} ({len(todo) - len(pending)}/{len(todo)})")
-    finally:
-        ray.shutdown()
     return walls

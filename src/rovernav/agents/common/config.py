@@ -137,3 +137,24 @@ def check_ranges(
         v = getattr(cfg, name)
         if not 0.0 < v <= 1.0:
             raise ConfigError(f"{name} must be in (0, 1], got {v}")
+
+
+def check_widths(cfg: Any, *names: str) -> None:
+    """Each named field lists one or more hidden-layer widths, all > 0 (``--set hidden=``
+    with nothing after it would be an empty list: refused, not a linear network)."""
+    for name in names:
+        widths = getattr(cfg, name)
+        if not widths or any(h <= 0 for h in widths):
+            raise ConfigError(f"{name} needs one or more widths > 0, got {tuple(widths)}")
+
+
+def check_replay(cfg: Any) -> None:
+    """The replay buffer holds at least one vector step and at least one batch."""
+    if cfg.buffer_size < cfg.num_envs:
+        raise ConfigError(
+            f"buffer_size ({cfg.buffer_size}) must be at least num_envs ({cfg.num_envs})"
+        )
+    if cfg.batch_size > cfg.buffer_size:
+        raise ConfigError(
+            f"batch_size ({cfg.batch_size}) must be at most buffer_size ({cfg.buffer_size})"
+        )

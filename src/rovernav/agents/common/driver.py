@@ -14,6 +14,7 @@ import csv
 import json
 import os
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -255,12 +256,29 @@ def _write_json(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-def _truncate_metrics(path: Path, last_chunk: int) -> None:
-    """Keep only rows of chunks that the checkpoint covers."""
+def _read_metrics(path: Path, last_chunk: int) -> list[dict[str, str]] | None:
+    """The rows of ``metrics.csv`` for the chunks a checkpoint covers (None: no file);
+    ``UserError`` for a file that is not one this driver wrote."""
     if not path.exists():
-        return
-    with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if int(r["chunk"]) <= last_chunk]
+        return None
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames != METRICS_FIELDS:
+                raise ValueError(f"its header is not {','.join(METRICS_FIELDS)}")
+            rows = []
+            for r in reader:
+                if None in r or None in r.values():
+                    raise ValueError(f"line {reader.line_num} has not {len(METRICS_FIELDS)} fields")
+                if int(r["chunk"]) <= last_chunk:
+                    rows.append(r)
+            return rows
+    except (ValueError, TypeError, UnicodeDecodeError, csv.Error) as e:
+        raise UserError(f"{path} is not a valid metrics file ({e})") from None
+
+
+def _write_metrics(path: Path, rows: list[dict[str, str]]) -> None:
+    """Rewrite ``metrics.csv`` with ``rows`` (atomically)."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=METRICS_FIELDS)
@@ -290,22 +308,47 @@ def _load_curve(path: Path, blocks: int) -> dict | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             curve = {k: z[k][:, :blocks] for k in z.files}
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
         raise UserError(f"{path} is not a valid training curve ({e})") from None
     return curve
+
+
+#: Fields of ``config.json`` and the type each must have.
+RUN_CONFIG_TYPES = {
+    "env_id": str,
+    "agent": str,
+    "seeds": int,
+    "agent_config": dict,
+    "env_params": dict,
+    "eval_episodes": int,
+}
+
+
+def read_run_config(run_dir: Path, missing: str) -> RunConfig:
+    """The ``RunConfig`` saved in ``run_dir/config.json``; ``UserError`` (with ``missing``
+    as the message when there is no such file) for a file that is not one."""
+    path = run_dir / "config.json"
+    if not path.exists():
+        raise UserError(missing)
+    try:
+        saved = json.loads(path.read_text())
+    except ValueError as e:
+        raise UserError(f"{path} is not a valid run config (not JSON: {e})") from None
+    if not isinstance(saved, dict):
+        raise UserError(f"{path} is not a valid run config (not a JSON object)")
+    for key, kind in RUN_CONFIG_TYPES.items():
+        if key in saved and (not isinstance(saved[key], kind) or isinstance(saved[key], bool)):
+            raise UserError(f"{path} is not a valid run config ({key!r} is not {kind.__name__})")
+    try:
+        return RunConfig(**saved)
+    except TypeError as e:  # a missing or unknown field
+        raise UserError(f"{path} is not a valid run config ({e})") from None
 
 
 def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
     """Rebuild a run from its folder and restore its last checkpoint."""
     run_dir = Path(run_dir)
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.exists():
-        raise UserError(f"{run_dir} is not a rovernav run (no config.json)")
-    try:
-        saved = json.loads(cfg_path.read_text())
-        rc = RunConfig(**saved)
-    except (ValueError, TypeError) as e:
-        raise UserError(f"{cfg_path} is not a valid run config ({e})") from None
+    rc = read_run_config(run_dir, f"{run_dir} is not a rovernav run (no config.json)")
     run = Run(rc)
     state, meta = _restore(run, run_dir)
     return run, state, meta
@@ -319,6 +362,17 @@ def _restore(run: Run, run_dir: Path):
         return checkpoint.load(run_dir / "checkpoint.npz", template)
     except checkpoint.CheckpointError as e:
         raise UserError(str(e)) from None
+
+
+def _check_same_env_params(rc: RunConfig, saved: RunConfig, have, out: Path) -> None:
+    """On ``--resume``, an env parameter given again must equal the run's saved one."""
+    for key, value in rc.env_params.items():
+        _, given = build_env(saved.env_id, {key: value})
+        if getattr(given, key) != getattr(have, key):
+            raise UserError(
+                f"--resume: {key}={getattr(given, key)!r} conflicts with the run's saved "
+                f"{key}={getattr(have, key)!r}"
+            )
 
 
 def train(
@@ -337,16 +391,17 @@ def train(
     console = Console(stderr=True)
     start_chunk = 0
     if resume:
-        if not (out / "config.json").exists():
-            raise UserError(f"--resume: {out} holds no run to resume (no config.json)")
-        saved = RunConfig(**json.loads((out / "config.json").read_text()))
+        saved = read_run_config(out, f"--resume: {out} holds no run to resume (no config.json)")
         for name, given, have in [
             ("env", rc.env_id, saved.env_id),
             ("agent", rc.agent, saved.agent),
+            ("seeds", rc.seeds, saved.seeds),
+            ("episodes", rc.eval_episodes, saved.eval_episodes),
         ]:
-            if given != have:
+            if given is not None and given != have:  # None: not given, the saved one
                 raise UserError(f"--resume: the run in {out} has {name} {have!r}, not {given!r}")
         run = Run(saved)
+        _check_same_env_params(rc, saved, run.eval_params, out)
         if rc.agent_config:
             import dataclasses
 
@@ -387,14 +442,15 @@ def train(
     cfg = run.cfg
     n_chunks = cfg.num_chunks
     metrics_path = out / "metrics.csv"
-    if resume:
-        _truncate_metrics(metrics_path, start_chunk - 1)
+    curve_path = out / "curve.npz"
+    # Every file of a resumed run is read and checked before any of them is written.
+    kept = _read_metrics(metrics_path, start_chunk - 1) if resume else None
+    curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if start_chunk else None
+    if kept is not None:
+        _write_metrics(metrics_path, kept)  # drop rows of chunks the checkpoint lacks
     if not metrics_path.exists():
         with open(metrics_path, "w", newline="") as f:
             csv.DictWriter(f, fieldnames=METRICS_FIELDS).writeheader()
-
-    curve_path = out / "curve.npz"
-    curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if start_chunk else None
 
     t0 = time.perf_counter()
     stop = n_chunks if max_chunks is None else min(n_chunks, start_chunk + max_chunks)

@@ -6,9 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rovernav.envs.media import write_gif, write_png
+from rovernav.envs.media import write_frames, write_gif, write_png
 
-__all__ = ["render_state", "write_gif", "write_png"]
+__all__ = ["render_state", "write_frames", "write_gif", "write_png"]
 
 SAND = np.array([222, 170, 120], np.uint8)
 ROCK = np.array([92, 52, 36], np.uint8)

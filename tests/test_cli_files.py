@@ -1,0 +1,242 @@
+"""The CLI against damaged run folders, conflicting --resume options, files it writes
+(GIF timing, PNG frames) and values that used to pass unchecked. In-process
+(``rovernav.cli.main``) to keep the many cases cheap; each checks the exit code, that the
+error is one line, and that no file in the folder changed."""
+
+import json
+import shutil
+import threading
+from functools import partial
+from http.server import HTTPServer, SimpleHTTPRequestHandler
+
+import numpy as np
+import pytest
+
+from rovernav.cli import main
+
+ENV = "rovernav/Mars-10x10-v0"
+TINY = [
+    "--set",
+    "total_steps=2000",
+    "chunk_steps=1000",
+    "scene_bank=64",
+    "hidden=16",
+    "learning_starts=200",
+    "buffer_size=2000",
+]
+
+
+def run_cli(capsys, *args):
+    """``rovernav ARGS`` in this process: (exit code, stderr lines)."""
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("files") / "run"
+    code = main(
+        ["train", ENV, "dqn-her", "--seeds", "2", "--out", str(out)]
+        + ["--episodes", "20", "--quiet", *TINY]
+    )
+    assert code == 0
+    return out
+
+
+@pytest.fixture
+def copy(run_dir, tmp_path):
+    dst = tmp_path / "run"
+    shutil.copytree(run_dir, dst)
+    return dst
+
+
+def refused(capsys, folder, args, needle):
+    before = snapshot(folder)
+    code, err = run_cli(capsys, *args)
+    assert code == 2 and len(err) == 1, err
+    assert needle in err[0], err
+    assert snapshot(folder) == before
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("{bad", "not JSON"),
+        ("[1, 2]", "not a JSON object"),
+        ('{"foo": 1}', "unexpected keyword argument 'foo'"),
+        ('{"env_id": "rovernav/Mars-10x10-v0", "agent": "dqn-her", "seeds": "two"}', "'seeds'"),
+    ],
+)
+def test_corrupt_config_json(capsys, copy, content, needle):
+    (copy / "config.json").write_text(content)
+    refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume"], needle)
+    refused(capsys, copy, ["eval", "--run", copy], needle)
+
+
+@pytest.mark.parametrize(
+    "damage, needle",
+    [
+        (lambda t: t.replace("chunk,", "chonk,", 1), "header"),
+        (lambda t: t + "abc,1,2,3,4,5,6,7,8,9,10\n", "invalid literal"),
+        (lambda t: t + "1,2\n", "fields"),
+        (lambda t: t + "1,2,3,4,5,6,7,8,9,10,11,12\n", "fields"),
+    ],
+)
+def test_corrupt_metrics_on_resume(capsys, copy, damage, needle):
+    m = copy / "metrics.csv"
+    m.write_text(damage(m.read_text()))
+    refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume"], needle)
+
+
+def test_corrupt_curve_on_resume_leaves_metrics_alone(capsys, copy):
+    # metrics.csv was rewritten before curve.npz was read: every file is checked first now.
+    c = copy / "curve.npz"
+    c.write_bytes(c.read_bytes()[:100])
+    refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume"], "curve")
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--seeds", "5"], "has seeds 2, not 5"),
+        (["--episodes", "7"], "has episodes 20, not 7"),
+        (["--density", "0.4"], "density=0.4 conflicts"),
+        (["--env-set", "max_steps=30"], "max_steps=30 conflicts"),
+        (["--set", "hidden=32"], "hidden=(32,) conflicts"),
+    ],
+)
+def test_resume_refuses_options_that_differ_from_the_run(capsys, copy, extra, needle):
+    refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume", *extra], needle)
+
+
+def test_resume_accepts_options_equal_to_the_run(capsys, copy):
+    # The run is finished: resuming it with its own options trains nothing more.
+    code, err = run_cli(
+        capsys,
+        *["train", ENV, "dqn-her", "--out", copy, "--resume", "--seeds", "2"],
+        *["--episodes", "20", "--density", "0.25", "--quiet"],
+    )
+    assert code == 0, err
+
+
+def test_eval_run_refuses_env_options(capsys, copy):
+    refused(capsys, copy, ["eval", "--run", copy, "--density", "0.4"], "go with --env")
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--config", "{c}/list.json"], "must hold a JSON object, not an array"),
+        (["--config", "{c}/num.json"], "must hold a JSON object, not a number"),
+        (["--env-set", "bank=1"], "'bank' is internal"),
+        (["--env-set", "reward_goal=nan"], "must be finite"),
+        (["--env-set", "reward_step=-inf"], "must be finite"),
+        (["--set", "hidden="], "hidden needs one or more widths"),
+        (["--set", "learning_starts=-1"], "learning_starts must be >= 0"),
+        (["--set", "batch_size=5000", "buffer_size=1000"], "batch_size (5000) must be at most"),
+    ],
+)
+def test_values_that_used_to_pass(capsys, tmp_path, args, needle):
+    (tmp_path / "list.json").write_text("[1, 2]")
+    (tmp_path / "num.json").write_text("5")
+    out = tmp_path / "out"
+    args = [a.format(c=tmp_path) for a in args]
+    code, err = run_cli(capsys, "train", ENV, "dqn", "--out", out, *args)
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not out.exists()
+
+
+def test_gif_frames_last_one_over_fps_seconds(capsys, tmp_path):
+    from PIL import Image
+
+    for fps, ms in [(4, 250), (10, 100), (2.5, 400)]:
+        gif = tmp_path / f"a{fps}.gif"
+        code, err = run_cli(
+            capsys, "render", "--env", ENV, "--controller", "astar", "--out", gif, "--fps", fps
+        )
+        assert code == 0, err
+        with Image.open(gif) as im:
+            durations = []
+            for i in range(im.n_frames):
+                im.seek(i)
+                durations.append(im.info["duration"])
+        # Pillow merges identical consecutive frames, adding their durations up.
+        assert durations and all(d > 0 and d % ms == 0 for d in durations), durations
+        assert durations.count(ms) >= len(durations) - 2
+
+
+@pytest.mark.parametrize("fps", ["0", "-1", "nan"])
+def test_render_refuses_bad_fps(capsys, tmp_path, fps):
+    gif = tmp_path / "a.gif"
+    code, err = run_cli(
+        capsys, "render", "--env", ENV, "--controller", "astar", "--out", gif, "--fps", fps
+    )
+    assert code == 2 and len(err) == 1 and "--fps" in err[0], err
+    assert not gif.exists()
+
+
+def test_render_png_frames(capsys, tmp_path):
+    import imageio.v3 as iio
+
+    folder = tmp_path / "frames"
+    gif = tmp_path / "ep.gif"
+    base = ["render", "--env", ENV, "--controller", "astar"]
+    assert run_cli(capsys, *base, "--out", folder)[0] == 0
+    assert run_cli(capsys, *base, "--out", gif)[0] == 0
+    names = sorted(p.name for p in folder.iterdir())
+    frames = iio.imread(gif, index=None)
+    # One PNG per frame, the GIF's frames in order (A* on this scene: no repeated frame).
+    assert names == [f"frame-{i:04d}.png" for i in range(len(names))]
+    assert len(names) == frames.shape[0] >= 2
+    for i in (0, len(names) - 1):
+        assert np.array_equal(iio.imread(folder / names[i])[..., :3], frames[i][..., :3])
+    # A folder that holds something is not written into.
+    refused(capsys, folder, [*base, "--out", folder], "not empty")
+
+
+def test_reproduce_refuses_a_finished_cell_with_a_corrupt_summary(capsys, tmp_path):
+    from rovernav.experiments.gdh_dqn import NAME, cells
+
+    out = tmp_path / "study"
+    cell = cells(2, True)[0]
+    cdir = out / "cells" / cell.name
+    cdir.mkdir(parents=True)
+    (out / "study.json").write_text(json.dumps({"study": NAME, "quick": True, "seeds": 2}))
+    (cdir / "config.json").write_text(json.dumps(cell.run_config().to_json()))
+    (cdir / "summary.json").write_text("{garbage")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    code, err = run_cli(capsys, "reproduce", "gdh-dqn", "--quick", "--out", out)
+    assert code == 2 and len(err) == 1 and "not a run summary" in err[0], err
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+@pytest.fixture
+def http_port():
+    """A plain HTTP server on a free local port: it accepts TCP but is no Ray head."""
+
+    class Quiet(SimpleHTTPRequestHandler):
+        def log_message(self, *args):  # the request log would go to our stderr
+            pass
+
+    server = HTTPServer(("127.0.0.1", 0), partial(Quiet, directory="/nonexistent"))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield server.server_address[1]
+    server.shutdown()
+
+
+@pytest.mark.parametrize("study", ["gdh-dqn", "position-control"])
+def test_ray_address_that_is_not_a_ray_head(capsys, tmp_path, http_port, study):
+    # Before: the TCP check passed and ray.init waited for minutes (measured: > 10 min).
+    pytest.importorskip("grpc")
+    out = tmp_path / "study"
+    code, err = run_cli(
+        capsys, "reproduce", study, "--quick", "--ray", f"127.0.0.1:{http_port}", "--out", out
+    )
+    assert code == 2 and len(err) == 1 and "not as a Ray cluster's head" in err[0], err
+    assert not out.exists()
