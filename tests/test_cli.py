@@ -94,7 +94,7 @@ def test_list_json():
 
 
 def test_help_on_every_command():
-    for cmd in ("list", "train", "eval", "render", "reproduce"):
+    for cmd in ("list", "train", "eval", "render", "plot", "reproduce"):
         r = rovernav(cmd, "--help")
         assert r.returncode == 0 and "usage" in r.stdout.lower()
 

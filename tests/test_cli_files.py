@@ -240,3 +240,60 @@ def test_ray_address_that_is_not_a_ray_head(capsys, tmp_path, http_port, study):
     )
     assert code == 2 and len(err) == 1 and "not as a Ray cluster's head" in err[0], err
     assert not out.exists()
+
+
+def fake_run(folder, counts, env=ENV, agent="dqn-her"):
+    """A run folder with a hand-made training curve (per block: episodes, successes, ...)."""
+    folder.mkdir(parents=True)
+    rc = {"env_id": env, "agent": agent, "seeds": len(counts["episodes"])}
+    (folder / "config.json").write_text(json.dumps(rc))
+    np.savez(folder / "curve.npz", **{k: np.asarray(v, np.int32) for k, v in counts.items()})
+    return folder
+
+
+def test_plot_curves_of_runs(capsys, tmp_path):
+    import imageio.v3 as iio
+
+    # Seed 0: 6 episodes, outcomes S C S S T S (one block each); seed 1: 2 blocks of 3
+    # episodes, listed success, collision, timeout within a block: S S C, then S T T.
+    # Window 3, last points: success (S T S) 2/3 and (S T T) 1/3, mean 0.5; collision 0
+    # and 0. Window 6: timeout 1/6 and 2/6, mean 0.25.
+    counts = {
+        "episodes": [[1, 1, 1, 1, 1, 1], [3, 0, 0, 3, 0, 0]],
+        "successes": [[1, 0, 1, 1, 0, 1], [2, 0, 0, 1, 0, 0]],
+        "collisions": [[0, 1, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0]],
+        "timeouts": [[0, 0, 0, 0, 1, 0], [0, 0, 0, 2, 0, 0]],
+    }
+    a = fake_run(tmp_path / "a", counts)
+    b = fake_run(tmp_path / "b", counts, agent="dqn-shape")
+    png = tmp_path / "c.png"
+    code, err = run_cli(capsys, "plot", a, b, "--out", png, "--window", 3)
+    assert code == 0, err
+    assert iio.imread(png).ndim == 3
+    assert main(["plot", str(a), "--out", str(png), "--window", "3"]) == 0
+    assert "last success rate 0.500" in capsys.readouterr().out
+    assert main(["plot", str(a), "--out", str(png), "--window", "3", "--metric", "collision"]) == 0
+    assert "last collision rate 0.000" in capsys.readouterr().out
+    assert main(["plot", str(a), "--out", str(png), "--window", "6", "--metric", "timeout"]) == 0
+    assert "last timeout rate 0.250" in capsys.readouterr().out
+
+    png.unlink()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "config.json").write_text((a / "config.json").read_text())
+    for args, needle in [
+        ([a, "--out", tmp_path / "c.jpg"], "must name a .png"),
+        ([a, "--out", png, "--window", 7], "fewer than --window 7"),
+        ([a, "--out", png, "--window", 0], "--window must be >= 1"),
+        ([tmp_path / "nope", "--out", png], "not a rovernav run"),
+        ([tmp_path / "empty", "--out", png], "no training curve yet"),
+    ]:
+        code, err = run_cli(capsys, "plot", *args)
+        assert code == 2 and len(err) == 1 and needle in err[0], (args, err)
+    assert not png.exists()
+
+
+def test_plot_a_trained_run(capsys, run_dir, tmp_path):
+    png = tmp_path / "curve.png"
+    code, err = run_cli(capsys, "plot", run_dir, "--out", png, "--window", 20)
+    assert code == 0, err
+    assert png.stat().st_size > 0

@@ -12,6 +12,7 @@ import sys
 from contextlib import redirect_stderr
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import tyro
 
@@ -92,6 +93,20 @@ class Render:
     """Which trained seed acts, and the scene's key."""
     fps: float = 4.0
     """Frames per second of the GIF (> 0)."""
+
+
+@dataclass
+class Plot:
+    """Plot the training curves of one or more runs: mean over seeds with a 95 % band."""
+
+    runs: tyro.conf.Positional[tuple[Path, ...]]
+    """Folders written by `rovernav train` (one panel per env id, one line per run)."""
+    out: Path
+    """The PNG to write."""
+    metric: Literal["success", "collision", "timeout"] = "success"
+    """Which rate of the training episodes to plot."""
+    window: int = 100
+    """Training episodes per point (a rolling window, as the paper's curves)."""
 
 
 @dataclass
@@ -373,6 +388,58 @@ def episode_frames(env, params, rec) -> list:
     return frames
 
 
+def cmd_plot(a: Plot) -> int:
+    import numpy as np
+
+    from rovernav.agents.common.driver import load_curve_counts, read_run_config
+    from rovernav.evaluation.curves import (
+        COLLISION,
+        SUCCESS,
+        TIMEOUT,
+        episode_outcomes,
+        rolling_rate,
+    )
+    from rovernav.experiments.report import plot_curves
+
+    if Path(a.out).suffix.lower() != ".png":
+        raise CliError(f"--out must name a .png file, got {a.out}")
+    if a.window < 1:
+        raise CliError(f"--window must be >= 1, got {a.window}")
+    if not a.runs:
+        raise CliError("name one or more run folders")
+    _check_writable(Path(a.out), folder=False)
+    code = {"success": SUCCESS, "collision": COLLISION, "timeout": TIMEOUT}[a.metric]
+    configs = [
+        read_run_config(Path(r), f"{r} is not a rovernav run (no config.json)") for r in a.runs
+    ]
+    names = [rc.agent for rc in configs]
+    panels: dict[str, dict[str, list]] = {}
+    for i, (run, rc, name) in enumerate(zip(a.runs, configs, names, strict=True)):
+        if names.count(name) > 1:
+            name = f"{name} ({Path(run).name})"
+        if name in panels.get(rc.env_id, {}):  # the same folder name twice
+            name = f"{name} [{i + 1}]"
+        counts = load_curve_counts(Path(run))
+        curves = []
+        for s in range(counts["episodes"].shape[0]):
+            outcomes = episode_outcomes(
+                *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
+            )
+            curves.append(rolling_rate(outcomes == code, a.window))
+        if not any(len(c) for c in curves):
+            n = int(counts["episodes"].sum(axis=1).max())
+            raise CliError(
+                f"{run} has {n} training episodes per seed, fewer than --window {a.window}"
+            )
+        panels.setdefault(rc.env_id, {})[name] = curves
+        last = np.mean([c[-1] for c in curves if len(c)])
+        print(f"{name} on {rc.env_id}: {len(curves)} seeds, last {a.metric} rate {last:.3f}")
+    title = f"training {a.metric} rate (mean over seeds, 95 % CI)"
+    plot_curves(Path(a.out), panels, title, f"{a.metric} rate (last {a.window} episodes)", a.window)
+    print(f"wrote {a.out}")
+    return 0
+
+
 def cmd_reproduce(a: Reproduce) -> int:
     import importlib
 
@@ -392,6 +459,7 @@ COMMANDS = {
     "train": (Train, cmd_train),
     "eval": (Eval, cmd_eval),
     "render": (Render, cmd_render),
+    "plot": (Plot, cmd_plot),
     "reproduce": (Reproduce, cmd_reproduce),
 }
 

@@ -107,7 +107,11 @@ def plot_curves(
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel(ylabel)
-    axes[0][-1].legend(loc="lower right", fontsize=8)
+    # A legend on the last panel, and on any other whose lines are not the same agents.
+    last = axes[0][-1].get_legend_handles_labels()[1]
+    for ax in axes[0]:
+        if ax is axes[0][-1] or ax.get_legend_handles_labels()[1] != last:
+            ax.legend(loc="lower right", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

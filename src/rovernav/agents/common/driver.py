@@ -301,14 +301,15 @@ def _save_curve(path: Path, curve: dict) -> None:
     os.replace(tmp, path)
 
 
-def _load_curve(path: Path, blocks: int) -> dict | None:
-    """Per-block episode counts of the chunks a checkpoint covers (``blocks`` columns)."""
+def _load_curve(path: Path, blocks: int | None) -> dict | None:
+    """Per-block episode counts of the chunks a checkpoint covers (``blocks`` columns;
+    None: all of them)."""
     if not path.exists():
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
             curve = {k: z[k][:, :blocks] for k in z.files}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+    except (OSError, ValueError, KeyError, IndexError, EOFError, zipfile.BadZipFile) as e:
         raise UserError(f"{path} is not a valid training curve ({e})") from None
     return curve
 
@@ -343,6 +344,19 @@ def read_run_config(run_dir: Path, missing: str) -> RunConfig:
         return RunConfig(**saved)
     except TypeError as e:  # a missing or unknown field
         raise UserError(f"{path} is not a valid run config ({e})") from None
+
+
+def load_curve_counts(run_dir: Path) -> dict[str, np.ndarray]:
+    """A run's per-block episode counts (``curve.npz``: episodes, successes, collisions,
+    timeouts; each ``(seeds, blocks)``), every block it has trained so far."""
+    path = run_dir / "curve.npz"
+    if not path.exists():
+        raise UserError(f"{run_dir} has no training curve yet (no chunk has finished)")
+    curve = _load_curve(path, None)
+    keys = ("episodes", "successes", "collisions", "timeouts")
+    if any(k not in curve or curve[k].ndim != 2 for k in keys):
+        raise UserError(f"{path} is not a valid training curve (needs {', '.join(keys)})")
+    return curve
 
 
 def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
