@@ -297,3 +297,13 @@ def test_plot_a_trained_run(capsys, run_dir, tmp_path):
     code, err = run_cli(capsys, "plot", run_dir, "--out", png, "--window", 20)
     assert code == 0, err
     assert png.stat().st_size > 0
+
+
+def test_trained_run_records_the_steps_of_its_successes(run_dir):
+    # Mars 10x10: every goal is 5 to 20 BFS steps from the start (min/max_goal_dist) and
+    # the time limit is 20 steps, so each success took 5..20 steps.
+    with np.load(run_dir / "curve.npz") as z:
+        succ, steps = z["successes"], z["success_steps"]
+    assert succ.shape == steps.shape and succ.shape[0] == 2
+    assert succ.sum() > 0
+    assert np.all(steps >= 5 * succ) and np.all(steps <= 20 * succ)

@@ -44,7 +44,7 @@ def test_curve_metrics_by_hand():
     # Curve (episodes 2..10): 0, .5, .5, .5, 1, .5, .5, 1, 1
     assert m["highest"] == 1.0
     assert m["average"] == pytest.approx(5.5 / 9)
-    # Last 20 % of 9 points = from index 7: [1, 1] -> fluctuation 0.
+    # Last 20 % of the 10 episodes = episodes 9, 10: the points ending there, [1, 1] -> 0.
     assert m["fluctuation"] == 0.0
     # Final value 1 -> first point >= 0.9 is index 4 -> episode 4 + 2 = 6.
     assert m["convergence_episode"] == 6
@@ -52,6 +52,28 @@ def test_curve_metrics_by_hand():
     assert m["collision_at_best"] == 0.0 and m["timeout_at_best"] == 0.0
     short = curve_metrics(np.array([SUCCESS]), window=2)
     assert np.isnan(short["highest"])
+
+
+def test_fluctuation_spans_the_last_fifth_of_the_episodes():
+    # Window 6 over 10 episodes S S S S S S T T T T: points (ending at episodes 6..10)
+    # 6/6, 5/6, 4/6, 3/6, 2/6. The last 20 % of the run are episodes 9 and 10, so the
+    # points 3/6 and 2/6: fluctuation 1/6 (the last 20 % of the 5 points would be 2/6
+    # alone: 0).
+    seq = np.array([SUCCESS] * 6 + [TIMEOUT] * 4)
+    m = curve_metrics(seq, window=6)
+    assert m["fluctuation"] == pytest.approx(1 / 6)
+    # Final 2/6: the first point >= 0.9 * 2/6 is the first one, episode 6.
+    assert m["convergence_episode"] == 6
+    # 12 episodes, window 10: points 1, 9/10, 8/10 end at episodes 10, 11, 12; the last
+    # fifth is episodes 11 and 12: 9/10 - 8/10 (the last 20 % of 3 points: 8/10 alone, 0).
+    seq = np.array([SUCCESS] * 10 + [TIMEOUT] * 2)
+    assert curve_metrics(seq, window=10)["fluctuation"] == pytest.approx(0.1)
+
+
+def test_a_curve_that_ends_at_zero_has_no_convergence_episode():
+    # Was episode 100 (the first point): every point is >= 90 % of 0.
+    for seq in ([COLLISION] * 500, [SUCCESS] * 300 + [COLLISION] * 300):
+        assert np.isnan(curve_metrics(np.array(seq))["convergence_episode"])
 
 
 def test_aggregate_mean_iqm_and_ci():
@@ -77,3 +99,40 @@ def test_interquartile_mean_by_hand_and_as_rliable():
         assert interquartile_mean(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
     assert finite_mean([0.2, float("nan"), 0.4]) == pytest.approx(0.3)
     assert np.isnan(finite_mean([float("nan")]))
+
+
+def test_mean_success_steps_by_hand():
+    from rovernav.evaluation.curves import mean_success_steps
+
+    # Four blocks: 2, 0, 3, 1 episodes; successes 1, 0, 2, 1 of 5, -, 7 + 9, 4 steps.
+    ep, su, st = [2, 0, 3, 1], [1, 0, 2, 1], [5, 0, 16, 4]
+    # Last 20 % of 6 episodes = episode 6, which ends in the last block: 4 / 1.
+    assert mean_success_steps(ep, su, st) == pytest.approx(4.0)
+    # Last half = episodes 4..6, from the third block on: (16 + 4) / 3.
+    assert mean_success_steps(ep, su, st, tail=0.5) == pytest.approx(20 / 3)
+    assert mean_success_steps(ep, su, st, tail=1.0) == pytest.approx(25 / 4)
+    assert np.isnan(mean_success_steps([3], [0], [0]))
+    assert np.isnan(mean_success_steps([0, 0], [0, 0], [0, 0]))
+
+
+def test_episode_stats_by_hand():
+    import jax.numpy as jnp
+
+    from rovernav.agents.common.episodes import episode_stats
+
+    # Five envs this step: 0 succeeds after 7 steps, 1 collides after 3, 2 times out after
+    # 20, 3 and 4 go on (4 "succeeds" in info but has not ended: not counted).
+    done = jnp.array([True, True, True, False, False])
+    trunc = jnp.array([False, False, True, False, False])
+    success = jnp.array([True, False, False, False, True])
+    collision = jnp.array([False, True, False, False, False])
+    ep_len = jnp.array([7, 3, 20, 5, 9])
+    got = {k: int(v) for k, v in episode_stats(done, trunc, success, collision, ep_len).items()}
+    assert got == {
+        "episodes": 3,
+        "successes": 1,
+        "collisions": 1,
+        "timeouts": 1,
+        "episode_steps": 30,
+        "success_steps": 7,
+    }

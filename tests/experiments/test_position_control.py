@@ -269,6 +269,8 @@ def test_a_tour_that_collides_keeps_the_legs_it_finished():
     assert got["time_tp1"] == pytest.approx(0.1) and np.isnan(got["time_tp2"])
     assert got["reached"] == pytest.approx(1 / 3) and got["success"] == 0.0
     assert got["collision"] == 1.0 and np.isnan(got["total_iae"])
+    # The tour's means over its targets: not those of the one leg it finished.
+    assert np.isnan(got["time"]) and np.isnan(got["iae"]) and np.isnan(got["itse"])
     assert [m["what"] for m in misses] == ["TP1-TP3 (stopped on the way to TP2)"]
     # The same run without the collision but out of time: the same leg counts.
     assert len(pc.run_indices({**tr, "collision": np.bool_(False)}, 0.05)) == 1

@@ -68,6 +68,7 @@ from rovernav.agents.common.config import (
     check_replay,
     check_widths,
 )
+from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -376,13 +377,8 @@ class DDPG:
         }
         collision = info.get("is_collision", jnp.zeros(n, bool))
         ep_len = ts.ep_len + 1
-        stats = {
-            "episodes": done.sum(),
-            "successes": (info.get("is_success", jnp.zeros(n, bool)) & done).sum(),
-            "collisions": (collision & done).sum(),
-            "timeouts": trunc.sum(),
-            "episode_steps": jnp.where(done, ep_len, 0).sum(),
-        }
+        success = info.get("is_success", jnp.zeros(n, bool))
+        stats = episode_stats(done, trunc, success, collision, ep_len)
         ts = ts.replace(
             buffer=replay.add(ts.buffer, tr),
             env_state=env_state,
@@ -494,8 +490,7 @@ class DDPG:
         out["actor_loss"] = jnp.nanmean(stats["actor_loss"])
         out["epsilon"] = jnp.float32(self.cfg.noise_sigma)
         out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
-        curve_keys = ("episodes", "successes", "collisions", "timeouts")
-        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
+        out["curve"] = curve_counts(stats)
         return ts, out
 
     # -- the learned policy through the common contract ---------------------------

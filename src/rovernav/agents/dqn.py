@@ -35,6 +35,7 @@ from rovernav.agents.common.config import (
     check_replay,
     check_widths,
 )
+from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -229,13 +230,8 @@ class DQN:
         collision = info.get("is_collision", jnp.zeros(n, bool))
         tr = self._transition(ts.obs, action, reward, term, done, collision, info["final_obs"])
         ep_len = ts.ep_len + 1
-        stats = {
-            "episodes": done.sum(),
-            "successes": (info.get("is_success", jnp.zeros(n, bool)) & done).sum(),
-            "collisions": (collision & done).sum(),
-            "timeouts": trunc.sum(),
-            "episode_steps": jnp.where(done, ep_len, 0).sum(),
-        }
+        success = info.get("is_success", jnp.zeros(n, bool))
+        stats = episode_stats(done, trunc, success, collision, ep_len)
         ts = ts.replace(
             buffer=replay.add(ts.buffer, tr),
             env_state=env_state,
@@ -345,8 +341,7 @@ class DQN:
         out["epsilon"] = stats["epsilon"][-1]
         out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
         # Per-block counts: the driver rebuilds the per-episode training curve from them.
-        curve_keys = ("episodes", "successes", "collisions", "timeouts")
-        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
+        out["curve"] = curve_counts(stats)
         return ts, out
 
     # -- the learned policy through the common contract ---------------------------

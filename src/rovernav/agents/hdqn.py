@@ -61,6 +61,7 @@ from rovernav.agents.common.config import (
     check_replay,
     check_widths,
 )
+from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
@@ -457,14 +458,8 @@ class HDQN:
         failed = jnp.where(ran_out, o.action, jnp.where(opt_end, -1, o.failed))
         o = o.replace(left=left, tau=tau, ret=ret, need_new=opt_end, failed=failed)
         ep_len = ts.ep_len + 1
-        stats = {
-            "episodes": done.sum(),
-            "successes": (info["is_success"] & done).sum(),
-            "collisions": (collision & done).sum(),
-            "timeouts": trunc.sum(),
-            "episode_steps": jnp.where(done, ep_len, 0).sum(),
-            "options": opt_end.sum(),
-        }
+        stats = episode_stats(done, trunc, info["is_success"], collision, ep_len)
+        stats["options"] = opt_end.sum()
         ts = ts.replace(
             lo_buffer=replay.add(ts.lo_buffer, lo_tr),
             hi_buffer=hi_buf,
@@ -657,13 +652,12 @@ class HDQN:
 
     def train_chunk(self, ts: HDQNState):
         ts, stats = jax.lax.scan(self._block, ts, None, self.cfg.blocks_per_chunk)
-        curve_keys = ("episodes", "successes", "collisions", "timeouts")
         out = {k: v.sum() for k, v in stats.items() if k not in ("loss", "hi_loss", "epsilon")}
         out["loss"] = jnp.nanmean(stats["loss"])
         out["hi_loss"] = jnp.nanmean(stats["hi_loss"])
         out["epsilon"] = stats["epsilon"][-1]
         out["env_steps"] = (ts.block * self.cfg.num_envs).astype(jnp.int32)
-        out["curve"] = {k: stats[k].astype(jnp.int32) for k in curve_keys}
+        out["curve"] = curve_counts(stats)
         return ts, out
 
     # -- the learned policy through the common contract ------------------------------

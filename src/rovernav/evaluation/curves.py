@@ -11,9 +11,12 @@ Definitions, on the success rate over a rolling window of ``window`` training ep
 
 * ``highest``: max of the curve.
 * ``average``: mean of the curve over the whole run.
-* ``fluctuation``: max - min of the curve over the last 20 % of its episodes.
+* ``fluctuation``: max - min of the curve over the last 20 % of the run's episodes (the
+  points whose window ends there; at least the last point).
 * ``convergence_episode``: first episode (1-based, counted from the run's first episode)
-  at which the curve reaches 90 % of its final value (its last point).
+  at which the curve reaches 90 % of its final value (its last point); NaN when that final
+  value is 0 (a curve that ends at 0 has converged to nothing, and "90 % of 0" would be
+  met by its very first point).
 * ``collision_at_best`` / ``timeout_at_best``: the rolling collision and timeout rates at
   the episode where the curve first reaches ``highest`` (the paper's tables list them beside
   the highest success, and the three add up to 100 %).
@@ -65,10 +68,13 @@ def curve_metrics(outcomes: np.ndarray, window: int = 100) -> dict[str, float]:
     coll = rolling_rate(outcomes == COLLISION, window)
     tout = rolling_rate(outcomes == TIMEOUT, window)
     best = int(np.argmax(succ))
-    tail = succ[int(np.floor(0.8 * succ.size)) :]
+    n = outcomes.size
+    # Point i covers episodes i + 1 .. i + window; the last 20 % are episodes > n - n // 5.
+    first_tail = min(max(0, n - n // 5 + 1 - window), succ.size - 1)
+    tail = succ[first_tail:]
     final = succ[-1]
     reached = np.nonzero(succ >= 0.9 * final)[0]
-    conv = int(reached[0]) + window if reached.size else float("nan")
+    conv = int(reached[0]) + window if final > 0 else float("nan")
     return {
         "highest": float(succ.max()),
         "average": float(succ.mean()),
@@ -77,6 +83,24 @@ def curve_metrics(outcomes: np.ndarray, window: int = 100) -> dict[str, float]:
         "collision_at_best": float(coll[best]),
         "timeout_at_best": float(tout[best]),
     }
+
+
+def mean_success_steps(episodes, successes, success_steps, tail: float = 0.2) -> float:
+    """Mean length of the successful training episodes in the last ``tail`` of the run (the
+    span of ``fluctuation``): the training "mean steps to the target". From per-block
+    counts (1-D arrays), over the blocks from the one where that span begins; NaN where
+    no episode in it succeeded."""
+    episodes, successes, success_steps = (
+        np.asarray(a, np.int64) for a in (episodes, successes, success_steps)
+    )
+    n = int(episodes.sum())
+    if n == 0:
+        return float("nan")
+    first = n - int(n * tail) + 1  # 1-based first episode of the span
+    ended = np.cumsum(episodes)  # episodes ended up to and including each block
+    b = int(np.searchsorted(ended, first))  # the block in which episode `first` ends
+    k = int(successes[b:].sum())
+    return float(success_steps[b:].sum() / k) if k else float("nan")
 
 
 def success_curve(outcomes: np.ndarray, window: int = 100) -> np.ndarray:

@@ -19,7 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from rovernav.evaluation.curves import CURVE_METRICS, curve_metrics, episode_outcomes
+from rovernav.evaluation.curves import (
+    CURVE_METRICS,
+    curve_metrics,
+    episode_outcomes,
+    mean_success_steps,
+)
 from rovernav.evaluation.curves import success_curve as _success_curve
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
@@ -156,8 +161,15 @@ def cell_rows(out: Path, cell: Cell) -> tuple[list[dict[str, Any]], dict[str, li
             *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
         )
         m = curve_metrics(outcomes)
+        m["train_mean_steps"] = (
+            mean_success_steps(
+                counts["episodes"][s], counts["successes"][s], counts["success_steps"][s]
+            )
+            if "success_steps" in counts  # cells trained before it was recorded lack it
+            else float("nan")
+        )
         curves.append(_success_curve(outcomes))
-        for k in CURVE_METRICS:
+        for k in (*CURVE_METRICS, "train_mean_steps"):
             rows.append({**base, "metric": k, "seed": s, "value": m[k]})
         greedy = summary["per_seed"][s]
         for k, name in GREEDY.items():
@@ -176,7 +188,13 @@ def _fmt(values, metric):
 
 
 TABLE_COLUMNS = {
-    "single-goal": ["highest", "average", "fluctuation", "convergence_episode"],
+    "single-goal": [
+        "highest",
+        "average",
+        "fluctuation",
+        "convergence_episode",
+        "train_mean_steps",
+    ],
     "multi-goal": [
         "highest",
         "collision_at_best",
@@ -184,6 +202,7 @@ TABLE_COLUMNS = {
         "average",
         "fluctuation",
         "convergence_episode",
+        "train_mean_steps",
     ],
 }
 GREEDY_COLUMNS = [
@@ -237,12 +256,15 @@ Definitions (REFERENCE.md section 1). The training curve is the success rate ove
 window of 100 training episodes (epsilon-greedy, as trained). *highest* = its maximum;
 *average* = its mean over the whole run; *fluctuation* = max - min over the last 20 % of the
 run's episodes; *convergence_episode* = first episode where it reaches 90 % of its final
-value; *collision_at_best* / *timeout_at_best* = the rolling collision and timeout rates at
-the episode of the highest success. *greedy_** = the final greedy policy on 1,000 fresh
-scenes (the same scenes for every agent): success, collision and timeout rates, mean steps
-of the successful episodes, and SPL (Anderson et al. 2018; for multi-goal the shortest tour
-through all goals). Each cell: mean over seeds and 95 % stratified bootstrap CI (rliable,
-2,000 resamples), in percent for rates; the paper's figure in parentheses.
+value (none, "-", for a seed whose curve ends at 0); *collision_at_best* / *timeout_at_best*
+= the rolling collision and timeout rates at the episode of the highest success;
+*train_mean_steps* = the mean length of the successful training episodes in the last 20 %
+of the run (the paper's "average steps to reach the target"). *greedy_** = the final
+greedy policy on 1,000 fresh scenes (the same scenes for every agent): success, collision
+and timeout rates, mean steps of the successful episodes, and SPL (Anderson et al. 2018;
+for multi-goal the shortest tour through all goals). Each cell: mean over seeds and 95 %
+stratified bootstrap CI (rliable, 2,000 resamples), in percent for rates; the paper's
+figure in parentheses.
 """
 
 

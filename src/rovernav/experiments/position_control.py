@@ -461,9 +461,12 @@ def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
     for i in range(3):
         value = per[i]["time"] if i < len(per) else float("nan")
         rows.append({**base, "metric": f"time_tp{i + 1}", "value": value})
-    for k in INDEX_KEYS:
-        rows.append({**base, "metric": k, "value": finite_mean([r[k] for r in per])})
     success = task_done(tr)
+    # The tour's mean over its targets only for a tour done: a run that stopped on the way
+    # would otherwise enter the table with the means of the legs it finished (say TP1 alone).
+    for k in INDEX_KEYS:
+        value = finite_mean([r[k] for r in per]) if success else float("nan")
+        rows.append({**base, "metric": k, "value": value})
     total = dict.fromkeys(INDEX_KEYS, float("nan"))
     if success:
         args = (tr["distance"], tr["target_index"], tr["next_distance"], tr["alive"], dt)
@@ -913,8 +916,9 @@ restarting at 0 for each target.
 *One target*: each of the eight test targets on the 0.95 m circle (bearings 178, 135, 45, 0,
 90, 225, 270, 315 degrees) is a separate run; time and indices are the mean over the
 targets a method reached (unreached ones are listed below, not averaged). *Three targets*:
-TP1, TP2, TP3 (178, 135, 45 degrees) in sequence in one run; TP1-TP3 times are the legs,
-mean = their mean, indices = the mean over the legs reached, each on its own clock
+TP1, TP2, TP3 (178, 135, 45 degrees) in sequence in one run; TP1-TP3 times are the legs
+(each leg a seed finished counts in its column), mean = their mean and indices = the mean
+over the three legs, each on its own clock, both only for a seed whose tour was done
 (results.csv also has ``total_*``: the whole tour on one clock). Learned agents: the
 greedy policy of every seed, mean and 95 % bootstrap CI over seeds (rliable); classical
 controllers are deterministic and run once; a seed that reached none of a cell's targets

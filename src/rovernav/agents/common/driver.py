@@ -291,7 +291,9 @@ def _append_curve(curve: dict | None, new: dict) -> dict:
     new = {k: np.asarray(v, np.int32) for k, v in new.items()}  # (seeds, blocks)
     if curve is None:
         return new
-    return {k: np.concatenate([curve[k], new[k]], axis=1) for k in new}
+    # A run begun by an older rovernav lacks the newer counts (success_steps): it keeps
+    # the counts it has for all its blocks rather than a column that starts halfway.
+    return {k: np.concatenate([curve[k], new[k]], axis=1) for k in new if k in curve}
 
 
 def _save_curve(path: Path, curve: dict) -> None:
