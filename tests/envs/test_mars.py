@@ -201,3 +201,36 @@ def test_render_shapes():
     _, s = env.reset(jax.random.PRNGKey(0))
     img = env.render(s)
     assert img.shape == (160, 320, 3) and img.dtype == np.uint8
+
+
+def test_bfs_counts_the_envs_own_moves():
+    from rovernav.envs.mars.generator import bfs_distance
+
+    free = jnp.ones((5, 5), bool)
+    src = jnp.array([0, 0])
+    assert int(bfs_distance(free, src)[4, 4]) == 8
+    assert int(bfs_distance(free, src, diagonal=True)[4, 4]) == 4
+    # The 8-move env checks only the cell moved into: a diagonal step between two
+    # obstacles is one step, as the env lets the rover take it.
+    walled = free.at[0, 1].set(False).at[1, 0].set(False)
+    assert int(bfs_distance(walled, src, diagonal=True)[1, 1]) == 1
+    assert int(bfs_distance(walled, src)[1, 1]) >= 10**6  # 4 moves: cut off
+    env = MarsEnv(5, 5, n_actions=8)
+    s = env.state_from_map(np.asarray(~walled), (0, 0), (1, 1))
+    _, s2, _, term, _, info = env.step(jax.random.PRNGKey(0), s, jnp.int32(5), env.default_params)
+    assert int(s.shortest) == 1 and bool(info["is_success"]) and bool(term)
+
+
+@pytest.mark.parametrize("env_id", ["single", "multi"])
+def test_astar_path_is_the_shortest_with_eight_moves(env_id):
+    # SPL's reference length must count diagonal moves too: A* walks exactly it on every
+    # scene (with 4-move BFS lengths the reference was longer and SPL was capped at 1).
+    from rovernav.controllers.astar import astar_policy
+    from rovernav.envs.mars.multigoal import MarsMultiEnv
+    from rovernav.evaluation.rollout import rollout
+
+    env = MarsEnv(10, 10, n_actions=8) if env_id == "single" else MarsMultiEnv(10, 10, n_actions=8)
+    p = env.default_params
+    res = jax.device_get(rollout(env, p, astar_policy(env, p), None, jax.random.PRNGKey(3), 100))
+    assert np.all(res["success"])
+    np.testing.assert_array_equal(res["steps"], res["shortest"])

@@ -117,7 +117,8 @@ def _tour_policy(env, env_params, moves) -> Policy:
 
     def begin(carry, obs, state):
         free = ~env.obstacles(state, env_params)
-        maps = jax.vmap(lambda g: bfs_distance(free, g))(state.goals)  # (K, H, W): to goal j
+        # (K, H, W): distance to goal j, in the env's own moves
+        maps = jax.vmap(lambda g: bfs_distance(free, g, env.diagonal))(state.goals)
         from_start = maps[:, state.pos[0], state.pos[1]][None]  # (1, K)
         between = maps[:, state.goals[:, 0], state.goals[:, 1]].T  # (K, K): goal i -> goal j
         _, order = best_tour(jnp.concatenate([from_start, between], axis=0))

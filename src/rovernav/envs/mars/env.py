@@ -164,6 +164,8 @@ class MarsEnv(Env[MarsState, MarsParams]):
         self.width = int(width)
         self.window = int(window)
         self.n_actions = int(n_actions)
+        # Path lengths (goal distances, ``shortest`` for SPL) count the env's own moves.
+        self.diagonal = self.n_actions == 8
         self.r = self.window // 2
         self.trail = bool(trail)
         self.name = f"Mars-{height}x{width}"
@@ -253,6 +255,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
             params.density,
             params.min_goal_dist,
             params.max_goal_dist,
+            diagonal=self.diagonal,
         )
         return SceneBank(bits=window_bits(obst, self.window), start=start, goal=goal, shortest=plen)
 
@@ -287,7 +290,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
         start = jnp.asarray(start, jnp.int32)
         goal = jnp.asarray(goal, jnp.int32)
         obst = self.check_hand_map(obstacles, [("start", start), ("goal", goal)])
-        dist = bfs_distance(~obst, start)
+        dist = bfs_distance(~obst, start, self.diagonal)
         return MarsState(
             bits=window_bits(obst, self.window),
             scene=jnp.int32(-1),

@@ -52,8 +52,10 @@ def obstacle_field(key: jax.Array, height: int, width: int, density: jax.Array, 
     return field >= thresh
 
 
-def bfs_distance(free: jax.Array, source: jax.Array) -> jax.Array:
-    """4-connected BFS path length from ``source`` (row, col) over ``free`` cells.
+def bfs_distance(free: jax.Array, source: jax.Array, diagonal: bool = False) -> jax.Array:
+    """BFS path length from ``source`` (row, col) over ``free`` cells: 4-connected, or
+    8-connected with ``diagonal`` (static; the env's 8 moves, which check only the cell
+    moved into, so a diagonal step may pass between two obstacles).
 
     Wavefront relaxation until nothing changes; unreachable and obstacle cells get
     ``UNREACHED``.
@@ -66,6 +68,13 @@ def bfs_distance(free: jax.Array, source: jax.Array) -> jax.Array:
         nb = jnp.minimum(
             jnp.minimum(p[:-2, 1:-1], p[2:, 1:-1]), jnp.minimum(p[1:-1, :-2], p[1:-1, 2:])
         )
+        if diagonal:
+            nb = jnp.minimum(
+                nb,
+                jnp.minimum(
+                    jnp.minimum(p[:-2, :-2], p[:-2, 2:]), jnp.minimum(p[2:, :-2], p[2:, 2:])
+                ),
+            )
         return jnp.where(free, jnp.minimum(dist, nb + 1), UNREACHED).at[source[0], source[1]].set(0)
 
     def cond(c):
@@ -97,11 +106,13 @@ def generate_scene(
     max_goal_dist: jax.Array,
     blur_passes: int = 1,
     max_tries: int = 64,
+    diagonal: bool = False,
 ):
     """Draw ``(obstacles, start, goal, shortest_path_len)``.
 
     ``obstacles`` is bool ``(H, W)``; ``start``/``goal`` are int32 ``(2,)`` (row, col);
-    ``shortest_path_len`` is the BFS path length from start to goal (steps).
+    ``shortest_path_len`` is the BFS path length from start to goal (steps; 8-connected
+    with ``diagonal``, for the env's 8 moves).
     """
 
     def attempt(k):
@@ -109,7 +120,7 @@ def generate_scene(
         obst = obstacle_field(k1, height, width, density, blur_passes)
         free = ~obst
         start, _ = _choice_from_mask(k2, free)
-        dist = bfs_distance(free, start)
+        dist = bfs_distance(free, start, diagonal)
         ok_goal = (dist >= min_goal_dist) & (dist <= max_goal_dist) & free
         goal, found = _choice_from_mask(k3, ok_goal)
         return obst, start, goal, dist[goal[0], goal[1]], found

@@ -183,7 +183,7 @@ class MarsMultiEnv(MarsEnv):
             g = jax.random.gumbel(k2, (h * w,))
             start_idx = jnp.argmax(jnp.where(free.ravel(), g, -jnp.inf))
             start = jnp.stack([start_idx // w, start_idx % w]).astype(jnp.int32)
-            dist = bfs_distance(free, start)
+            dist = bfs_distance(free, start, self.diagonal)
             ok = (dist >= params.min_goal_dist) & (dist <= params.max_goal_dist) & free
             # K distinct cells: the top-K of Gumbel noise over the allowed cells.
             score = jnp.where(ok.ravel(), jax.random.gumbel(k3, (h * w,)), -jnp.inf)
@@ -208,7 +208,7 @@ class MarsMultiEnv(MarsEnv):
         obst = jnp.where(found, obst, jnp.zeros_like(obst))
         free = ~obst
         sources = jnp.concatenate([start[None], goals], axis=0)  # (K + 1, 2)
-        d = jax.vmap(lambda s: bfs_distance(free, s))(sources)  # (K + 1, H, W)
+        d = jax.vmap(lambda s: bfs_distance(free, s, self.diagonal))(sources)  # (K + 1, H, W)
         dist_from = d[:, goals[:, 0], goals[:, 1]]  # (K + 1, K)
         tour = jnp.minimum(shortest_tour(dist_from), UNREACHED)
         return MultiSceneBank(
@@ -225,7 +225,7 @@ class MarsMultiEnv(MarsEnv):
         obst = self.check_hand_map(obstacles, named)
         free = ~obst
         sources = jnp.concatenate([start[None], goals], axis=0)
-        d = jax.vmap(lambda s: bfs_distance(free, s))(sources)
+        d = jax.vmap(lambda s: bfs_distance(free, s, self.diagonal))(sources)
         tour = shortest_tour(d[:, goals[:, 0], goals[:, 1]])
         return self._new_state(window_bits(obst, self.window), jnp.int32(-1), start, goals, tour)
 
