@@ -13,17 +13,7 @@ import numpy as np
 import pytest
 
 from rovernav.cli import main
-
-ENV = "rovernav/Mars-10x10-v0"
-TINY = [
-    "--set",
-    "total_steps=2000",
-    "chunk_steps=1000",
-    "scene_bank=64",
-    "hidden=16",
-    "learning_starts=200",
-    "buffer_size=2000",
-]
+from tests.test_cli import ENV, TINY
 
 
 def run_cli(capsys, *args):

@@ -380,7 +380,7 @@ def _restore(run: Run, run_dir: Path):
         raise UserError(str(e)) from None
 
 
-def _check_same_env_params(rc: RunConfig, saved: RunConfig, have, out: Path) -> None:
+def _check_same_env_params(rc: RunConfig, saved: RunConfig, have) -> None:
     """On ``--resume``, an env parameter given again must equal the run's saved one."""
     for key, value in rc.env_params.items():
         _, given = build_env(saved.env_id, {key: value})
@@ -417,7 +417,7 @@ def train(
             if given is not None and given != have:  # None: not given, the saved one
                 raise UserError(f"--resume: the run in {out} has {name} {have!r}, not {given!r}")
         run = Run(saved)
-        _check_same_env_params(rc, saved, run.eval_params, out)
+        _check_same_env_params(rc, saved, run.eval_params)
         if rc.agent_config:
             import dataclasses
 
