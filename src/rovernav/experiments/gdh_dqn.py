@@ -256,15 +256,15 @@ Definitions (REFERENCE.md section 1). The training curve is the success rate ove
 window of 100 training episodes (epsilon-greedy, as trained). *highest* = its maximum;
 *average* = its mean over the whole run; *fluctuation* = max - min over the last 20 % of the
 run's episodes; *convergence_episode* = first episode where it reaches 90 % of its final
-value (none, "-", for a seed whose curve ends at 0); *collision_at_best* / *timeout_at_best*
-= the rolling collision and timeout rates at the episode of the highest success;
-*train_mean_steps* = the mean length of the successful training episodes in the last 20 %
-of the run (the paper's "average steps to reach the target"). *greedy_** = the final
-greedy policy on 1,000 fresh scenes (the same scenes for every agent): success, collision
-and timeout rates, mean steps of the successful episodes, and SPL (Anderson et al. 2018;
-for multi-goal the shortest tour through all goals). Each cell: mean over seeds and 95 %
-stratified bootstrap CI (rliable, 2,000 resamples), in percent for rates; the paper's
-figure in parentheses.
+value (a seed whose curve ends at 0 has none; n/a when no seed has one);
+*collision_at_best* / *timeout_at_best* = the rolling collision and timeout rates at the
+episode of the highest success; *train_mean_steps* = the mean length of the successful
+training episodes in the last 20 % of the run (the paper's "average steps to reach the
+target"; n/a without a success there). *greedy_** = the final greedy policy on 1,000 fresh
+scenes (the same scenes for every agent): success, collision and timeout rates, mean steps
+of the successful episodes, and SPL (Anderson et al. 2018; for multi-goal the shortest tour
+through all goals). Each cell: mean over seeds and 95 % stratified bootstrap CI (rliable,
+2,000 resamples), in percent for rates; the paper's figure in parentheses.
 """
 
 
