@@ -160,7 +160,7 @@ def test_gif_frames_last_one_over_fps_seconds(capsys, tmp_path):
         assert durations.count(ms) >= len(durations) - 2
 
 
-@pytest.mark.parametrize("fps", ["0", "-1", "nan"])
+@pytest.mark.parametrize("fps", ["0", "-1", "nan", "0.0001", "1e-310", "1000"])
 def test_render_refuses_bad_fps(capsys, tmp_path, fps):
     gif = tmp_path / "a.gif"
     code, err = run_cli(
@@ -297,3 +297,65 @@ def test_trained_run_records_the_steps_of_its_successes(run_dir):
     assert succ.shape == steps.shape and succ.shape[0] == 2
     assert succ.sum() > 0
     assert np.all(steps >= 5 * succ) and np.all(steps <= 20 * succ)
+
+
+def test_resume_with_settings_valid_only_together(capsys, tmp_path):
+    # Each of min_goal_dist=2 / max_goal_dist=4 alone clashes with the other's default.
+    out = tmp_path / "r"
+    args = ["train", ENV, "dqn", "--out", out, "--episodes", "20", "--quiet", *TINY]
+    args += ["--env-set", "min_goal_dist=2", "max_goal_dist=4"]
+    assert run_cli(capsys, *args)[0] == 0
+    code, err = run_cli(capsys, *args, "--resume")
+    assert code == 0, err
+
+
+def test_resume_compares_array_env_params():
+    from rovernav.agents.common.driver import (
+        RunConfig,
+        UserError,
+        _check_same_env_params,
+        build_env,
+    )
+
+    env_id = "rovernav/KheperaPosition-v0"
+    saved = RunConfig(env_id=env_id, agent="dqn-khepera")
+    _, have = build_env(env_id, {})
+
+    def given(bearings):
+        return RunConfig(env_id, "dqn-khepera", env_params={"test_bearings": bearings})
+
+    with pytest.raises(UserError, match="test_bearings=.* conflicts"):
+        _check_same_env_params(given("10"), saved, have)
+    _check_same_env_params(given(np.asarray(have.test_bearings).tolist()), saved, have)
+
+
+def test_resume_refuses_a_curve_of_another_shape(capsys, copy):
+    c = copy / "curve.npz"
+    with np.load(c) as z:
+        one_seed = {k: z[k][:1] for k in z.files}
+    np.savez(c, **one_seed)
+    refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume"], "not this run's")
+
+
+def test_plot_refuses_malformed_curves(capsys, tmp_path):
+    png = tmp_path / "c.png"
+    ok = {"episodes": [[2, 1]], "successes": [[1, 1]], "collisions": [[0, 0]], "timeouts": [[0, 0]]}
+    for name, bad, needle in [
+        ("more", {**ok, "successes": [[3, 1]]}, "exceed"),
+        ("shape", {**ok, "successes": [[1, 1, 0]]}, "of one shape"),
+    ]:
+        run = fake_run(tmp_path / name, bad)
+        code, err = run_cli(capsys, "plot", run, "--out", png, "--window", 1)
+        assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not png.exists()
+    # A new folder on the way is made.
+    deep = tmp_path / "new" / "dir" / "c.png"
+    code, err = run_cli(capsys, "plot", fake_run(tmp_path / "ok", ok), "--out", deep, "--window", 1)
+    assert code == 0 and deep.exists(), err
+
+
+def test_ray_client_address_is_not_probed_as_a_gcs(http_port):
+    # ray://HOST:PORT is Ray Client's server, which does not answer GCS calls.
+    from rovernav.experiments.runner import check_ray_address
+
+    check_ray_address(f"ray://127.0.0.1:{http_port}")  # reachable: no error

@@ -422,9 +422,12 @@ def cmd_plot(a: Plot) -> int:
         counts = load_curve_counts(Path(run))
         curves = []
         for s in range(counts["episodes"].shape[0]):
-            outcomes = episode_outcomes(
-                *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
-            )
+            try:
+                outcomes = episode_outcomes(
+                    *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
+                )
+            except ValueError as e:  # more outcomes than episodes in a block
+                raise CliError(f"{run}/curve.npz is not a valid training curve ({e})") from None
             curves.append(rolling_rate(outcomes == code, a.window))
         if not any(len(c) for c in curves):
             n = int(counts["episodes"].sum(axis=1).max())
@@ -434,6 +437,7 @@ def cmd_plot(a: Plot) -> int:
         panels.setdefault(rc.env_id, {})[name] = curves
         last = np.mean([c[-1] for c in curves if len(c)])
         print(f"{name} on {rc.env_id}: {len(curves)} seeds, last {a.metric} rate {last:.3f}")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     title = f"training {a.metric} rate (mean over seeds, 95 % CI)"
     plot_curves(Path(a.out), panels, title, f"{a.metric} rate (last {a.window} episodes)", a.window)
     print(f"wrote {a.out}")

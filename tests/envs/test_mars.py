@@ -234,3 +234,11 @@ def test_astar_path_is_the_shortest_with_eight_moves(env_id):
     res = jax.device_get(rollout(env, p, astar_policy(env, p), None, jax.random.PRNGKey(3), 100))
     assert np.all(res["success"])
     np.testing.assert_array_equal(res["steps"], res["shortest"])
+
+
+def test_eight_moves_bound_the_goal_distance_by_their_own_paths():
+    # With diagonal moves no cell of a 10x10 map is more than 9 steps away.
+    env = MarsEnv(10, 10, n_actions=8)
+    with pytest.raises(SceneConfigError, match="longest straight path is 9"):
+        env.make_params(density=0.0, min_goal_dist=12, max_goal_dist=18)
+    env.make_params(density=0.0, min_goal_dist=9, max_goal_dist=18)

@@ -19,11 +19,17 @@ def write_png(frame: np.ndarray, path: str | Path) -> Path:
     return path
 
 
+#: Frame rates a GIF can hold: it stores each frame's duration in hundredths of a second,
+#: from 1 (100 fps) to 65,535 (a frame of 655 s; we stop at 100 s a frame).
+FPS_RANGE = (0.01, 100.0)
+
+
 def frame_ms(fps: float) -> int:
-    """Milliseconds each GIF frame shows at ``fps`` (GIF stores hundredths of a second, so
-    the value is rounded to 10 ms); ``ValueError`` unless ``fps`` is finite and > 0."""
-    if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
+    """Milliseconds each GIF frame shows at ``fps`` (rounded to 10 ms); ``ValueError``
+    unless ``fps`` is a number in ``FPS_RANGE``."""
+    lo, hi = FPS_RANGE
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and lo <= fps <= hi):
+        raise ValueError(f"fps must be a number in [{lo:g}, {hi:g}], got {fps!r}")
     return max(10, 10 * round(100.0 / fps))
 
 

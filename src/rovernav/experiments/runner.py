@@ -143,7 +143,8 @@ def check_ray_address(address: str) -> None:
             pass
     except OSError as e:
         raise UserError(f"--ray: cannot reach a Ray cluster at {address} ({e})") from None
-    _probe_gcs(address, f"{host}:{port}")
+    if not address.startswith("ray://"):  # Ray Client's server is not the GCS: no probe
+        _probe_gcs(address, f"{host}:{port}")
 
 
 #: A gRPC method of Ray's GCS (the head node's control service) that ``ray.init`` itself

@@ -356,8 +356,12 @@ def load_curve_counts(run_dir: Path) -> dict[str, np.ndarray]:
         raise UserError(f"{run_dir} has no training curve yet (no chunk has finished)")
     curve = _load_curve(path, None)
     keys = ("episodes", "successes", "collisions", "timeouts")
-    if any(k not in curve or curve[k].ndim != 2 for k in keys):
-        raise UserError(f"{path} is not a valid training curve (needs {', '.join(keys)})")
+    if any(k not in curve for k in keys) or len({curve[k].shape for k in keys}) != 1:
+        raise UserError(
+            f"{path} is not a valid training curve (needs {', '.join(keys)}, of one shape)"
+        )
+    if curve["episodes"].ndim != 2:
+        raise UserError(f"{path} is not a valid training curve (not seeds x blocks)")
     return curve
 
 
@@ -381,14 +385,15 @@ def _restore(run: Run, run_dir: Path):
 
 
 def _check_same_env_params(rc: RunConfig, saved: RunConfig, have) -> None:
-    """On ``--resume``, an env parameter given again must equal the run's saved one."""
-    for key, value in rc.env_params.items():
-        _, given = build_env(saved.env_id, {key: value})
-        if getattr(given, key) != getattr(have, key):
-            raise UserError(
-                f"--resume: {key}={getattr(given, key)!r} conflicts with the run's saved "
-                f"{key}={getattr(have, key)!r}"
-            )
+    """On ``--resume``, an env parameter given again must equal the run's saved one (the
+    given ones applied over the saved ones, so that settings valid only together pass)."""
+    if not rc.env_params:
+        return
+    _, given = build_env(saved.env_id, {**saved.env_params, **rc.env_params})
+    for key in rc.env_params:
+        a, b = getattr(given, key), getattr(have, key)
+        if not np.array_equal(np.asarray(a), np.asarray(b)):
+            raise UserError(f"--resume: {key}={a!r} conflicts with the run's saved {key}={b!r}")
 
 
 def train(
@@ -462,6 +467,12 @@ def train(
     # Every file of a resumed run is read and checked before any of them is written.
     kept = _read_metrics(metrics_path, start_chunk - 1) if resume else None
     curve = _load_curve(curve_path, start_chunk * cfg.blocks_per_chunk) if start_chunk else None
+    want = (rc.seeds, start_chunk * cfg.blocks_per_chunk)
+    if curve is not None and any(v.shape != want for v in curve.values()):
+        shapes = sorted({v.shape for v in curve.values()})
+        raise UserError(
+            f"{curve_path} is not this run's training curve (shapes {shapes}, not {want})"
+        )
     if kept is not None:
         _write_metrics(metrics_path, kept)  # drop rows of chunks the checkpoint lacks
     if not metrics_path.exists():

@@ -224,6 +224,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
             float(params.density),
             int(params.min_goal_dist),
             int(params.max_goal_dist),
+            self.diagonal,
         )
         if int(params.max_steps) < 1:
             raise SceneConfigError(f"max_steps must be >= 1, got {params.max_steps}")

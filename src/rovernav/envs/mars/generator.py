@@ -145,9 +145,15 @@ def generate_scene(
 
 
 def validate_scene_config(
-    height: int, width: int, density: float, min_goal_dist: int, max_goal_dist: int
+    height: int,
+    width: int,
+    density: float,
+    min_goal_dist: int,
+    max_goal_dist: int,
+    diagonal: bool = False,
 ):
-    """Raise ``SceneConfigError`` naming the problem for settings that cannot work."""
+    """Raise ``SceneConfigError`` naming the problem for settings that cannot work
+    (``diagonal``: distances in 8 moves, as ``bfs_distance``)."""
     if height < 2 or width < 2:
         raise SceneConfigError(
             f"map {height}x{width} is too small: need at least 2x2 cells for a start and a goal"
@@ -162,10 +168,11 @@ def validate_scene_config(
         )
     if min_goal_dist < 1:
         raise SceneConfigError(f"min_goal_dist must be >= 1, got {min_goal_dist}")
-    if min_goal_dist > height + width - 2:
+    longest = max(height, width) - 1 if diagonal else height + width - 2
+    if min_goal_dist > longest:
         raise SceneConfigError(
             f"map {height}x{width} is too small for a start-goal distance of {min_goal_dist}"
-            f" (the longest straight path is {height + width - 2})"
+            f" (the longest straight path is {longest})"
         )
     if min_goal_dist > max_goal_dist:
         raise SceneConfigError(
