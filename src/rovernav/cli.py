@@ -396,8 +396,8 @@ def cmd_plot(a: Plot) -> int:
         COLLISION,
         SUCCESS,
         TIMEOUT,
-        episode_outcomes,
         rolling_rate,
+        seed_outcomes,
     )
     from rovernav.experiments.report import plot_curves
 
@@ -420,15 +420,11 @@ def cmd_plot(a: Plot) -> int:
         if name in panels.get(rc.env_id, {}):  # the same folder name twice
             name = f"{name} [{i + 1}]"
         counts = load_curve_counts(Path(run))
-        curves = []
-        for s in range(counts["episodes"].shape[0]):
-            try:
-                outcomes = episode_outcomes(
-                    *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
-                )
-            except ValueError as e:  # more outcomes than episodes in a block
-                raise CliError(f"{run}/curve.npz is not a valid training curve ({e})") from None
-            curves.append(rolling_rate(outcomes == code, a.window))
+        try:
+            outcomes = seed_outcomes(counts)
+        except ValueError as e:  # more outcomes than episodes in a block
+            raise CliError(f"{run}/curve.npz is not a valid training curve ({e})") from None
+        curves = [rolling_rate(o == code, a.window) for o in outcomes]
         if not any(len(c) for c in curves):
             n = int(counts["episodes"].sum(axis=1).max())
             raise CliError(

@@ -51,6 +51,15 @@ def episode_outcomes(episodes, successes, collisions, timeouts) -> np.ndarray:
     return np.repeat(labels, codes)
 
 
+def seed_outcomes(counts: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """Each seed's outcome sequence from a run's per-block counts (``curve.npz``: arrays of
+    shape ``(seeds, blocks)``), by ``episode_outcomes``."""
+    keys = ("episodes", "successes", "collisions", "timeouts")
+    return [
+        episode_outcomes(*(counts[k][s] for k in keys)) for s in range(counts["episodes"].shape[0])
+    ]
+
+
 def rolling_rate(flags: np.ndarray, window: int) -> np.ndarray:
     """Mean of ``flags`` over each run of ``window`` consecutive episodes."""
     x = np.asarray(flags, np.float64)

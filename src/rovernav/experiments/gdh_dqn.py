@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
+from rovernav.agents.common.driver import load_curve_counts
 from rovernav.evaluation.curves import (
     CURVE_METRICS,
     curve_metrics,
-    episode_outcomes,
     mean_success_steps,
+    seed_outcomes,
 )
 from rovernav.evaluation.curves import success_curve as _success_curve
 from rovernav.experiments import report
@@ -153,13 +154,9 @@ def cell_rows(out: Path, cell: Cell) -> tuple[list[dict[str, Any]], dict[str, li
     size = size_of(cell.env_id)
     base = {"table": cell.table, "env": size, "agent": cell.agent}
     rows = []
-    with np.load(d / "curve.npz", allow_pickle=False) as z:
-        counts = {k: z[k] for k in z.files}
+    counts = load_curve_counts(d)
     curves = []
-    for s in range(cell.seeds):
-        outcomes = episode_outcomes(
-            *(counts[k][s] for k in ("episodes", "successes", "collisions", "timeouts"))
-        )
+    for s, outcomes in enumerate(seed_outcomes(counts)):
         m = curve_metrics(outcomes)
         m["train_mean_steps"] = (
             mean_success_steps(

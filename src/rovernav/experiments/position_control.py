@@ -640,7 +640,8 @@ def training_rows(out: Path, cell_list: list[Cell], measured: dict[str, float]):
     ``measured``: whole-cell wall-clock by cell name; a cell missing there (say, trained
     by an older version) reports its summary's training time.
     """
-    from rovernav.evaluation.curves import episode_outcomes, success_curve
+    from rovernav.agents.common.driver import load_curve_counts
+    from rovernav.evaluation.curves import seed_outcomes, success_curve
 
     rows, walls = [], {}
     panels: dict[str, dict[str, list[np.ndarray]]] = {a: {} for a in ARENAS}
@@ -658,12 +659,8 @@ def training_rows(out: Path, cell_list: list[Cell], measured: dict[str, float]):
             wall = float(measured.get(c.name, summary["wall_clock_s"]))
             rows.append({**base, "metric": "wall_clock_s", "seed": "all", "value": wall})
             walls[c.name] = wall
-            with np.load(d / "curve.npz", allow_pickle=False) as z:
-                counts = {k: z[k] for k in z.files}
-            keys = ("episodes", "successes", "collisions", "timeouts")
             panels[arena][LABEL[method]] = [
-                success_curve(episode_outcomes(*(counts[k][s] for k in keys)), CURVE_WINDOW)
-                for s in range(c.seeds)
+                success_curve(o, CURVE_WINDOW) for o in seed_outcomes(load_curve_counts(d))
             ]
     return rows, walls, panels
 
