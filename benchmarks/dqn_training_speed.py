@@ -21,16 +21,17 @@ import jax
 from bench_report import report
 
 from rovernav.agents.common.driver import over_seeds
+from rovernav.agents.common.networks import COMPUTE_DTYPES
 from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.envs.mars import MarsEnv
 
 HIDDEN = (128, 128)
 
 
-def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1):
+def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1, compute_dtype: str = "float32"):
     """rovernav's side of the comparison: DQN on Mars 10x10, one env, ``gradient_steps``
     per env step, batch 128, chunks of ``steps`` env steps (also used by
-    ``dqn_update_ceiling.py``)."""
+    ``dqn_update_ceiling.py``); ``compute_dtype`` of the hidden layers' products."""
     env = MarsEnv(10, 10)
     p = env.default_params
     p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
@@ -44,12 +45,15 @@ def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1):
         learning_starts=1_000,
         chunk_steps=steps,
         total_steps=steps * 10,
+        compute_dtype=compute_dtype,
     )
     return make_train(cfg, env, p)
 
 
-def rovernav_steps_per_s(steps: int, seeds: int, hidden=HIDDEN) -> float:
-    agent = bench_agent(steps, hidden)
+def rovernav_steps_per_s(
+    steps: int, seeds: int, hidden=HIDDEN, compute_dtype: str = "float32"
+) -> float:
+    agent = bench_agent(steps, hidden, compute_dtype=compute_dtype)
     # As the driver runs seeds: vmapped, and split over one CPU device per core.
     init = over_seeds(agent.init, seeds)
     chunk = over_seeds(agent.train_chunk, seeds)
@@ -96,14 +100,24 @@ def main():
     ap.add_argument("--steps", type=int, default=5_000, help="timed env steps per side")
     ap.add_argument("--hidden", type=int, nargs="+", default=list(HIDDEN))
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 8, 16])
+    ap.add_argument(
+        "--compute-dtype",
+        nargs="+",
+        choices=COMPUTE_DTYPES,
+        default=list(COMPUTE_DTYPES),
+        help="precisions of rovernav's hidden-layer products, a row each (SB3: float32)",
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     hidden = tuple(a.hidden)
     sb3 = sb3_steps_per_s(a.steps, hidden)
     rows = {"sb3_dqn": sb3}
-    for s in a.seeds:
-        n = max(1_000, a.steps * 4 // s)
-        rows[f"rovernav_dqn_{s}_seed{'s' if s > 1 else ''}"] = rovernav_steps_per_s(n, s, hidden)
+    for dtype in a.compute_dtype:
+        tag = "" if dtype == "float32" else f"_{dtype}"
+        for s in a.seeds:
+            n = max(1_000, a.steps * 4 // s)
+            name = f"rovernav_dqn{tag}_{s}_seed{'s' if s > 1 else ''}"
+            rows[name] = rovernav_steps_per_s(n, s, hidden, dtype)
     report(rows, "sb3_dqn", "env steps/s", a.json)
     if not a.json:
         print(f"one gradient step (batch 128, MLP {hidden}) per env step; jax {jax.__version__}")

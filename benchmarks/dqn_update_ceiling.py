@@ -14,6 +14,10 @@ so the ceiling is a measured figure rather than an estimate:
 * ``env step + acting``: training with zero gradient steps (env, epsilon-greedy, replay
   write).
 
+With ``bfloat16`` among ``--compute-dtype`` (the default runs both) the product and the DQN
+parts are timed again in mixed precision (``networks.MLP``): bfloat16 operands, float32
+results.
+
 Run: ``.venv/bin/python benchmarks/dqn_update_ceiling.py``
 """
 
@@ -26,6 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from dqn_training_speed import bench_agent
+
+from rovernav.agents.common.networks import COMPUTE_DTYPES
 
 N = 128
 
@@ -57,6 +63,13 @@ def matmuls(reps: int) -> dict[str, float]:
         return c + ((A + c) @ B).mean() * 1e-9, None
 
     out = {"xla": xla_scan_us(body, jnp.float32(0), reps)}
+    a16, b16 = A.astype(jnp.bfloat16), B.astype(jnp.bfloat16)
+
+    def body16(c, _):
+        prod = jnp.matmul(a16 + c.astype(jnp.bfloat16), b16, preferred_element_type=jnp.float32)
+        return c + prod.mean() * 1e-9, None
+
+    out["xla_bfloat16"] = xla_scan_us(body16, jnp.float32(0), reps)
     out["numpy"] = per_call(lambda: a @ b, reps) * 1e6
     try:
         import torch
@@ -70,9 +83,9 @@ def matmuls(reps: int) -> dict[str, float]:
     return out
 
 
-def dqn_parts(steps: int) -> dict[str, float]:
+def dqn_parts(steps: int, compute_dtype: str = "float32") -> dict[str, float]:
     """Microseconds per grad step, per update and per env step without updates."""
-    ag = bench_agent(steps, (N, N), gradient_steps=1)
+    ag = bench_agent(steps, (N, N), gradient_steps=1, compute_dtype=compute_dtype)
     ts = jax.jit(ag.init)(jax.random.PRNGKey(0))
     ts, m = jax.jit(ag.train_chunk)(ts)  # fill the buffer
     jax.block_until_ready(m)
@@ -112,21 +125,27 @@ def dqn_parts(steps: int) -> dict[str, float]:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3_000, help="scan length of each timing")
+    ap.add_argument(
+        "--compute-dtype", nargs="+", choices=COMPUTE_DTYPES, default=list(COMPUTE_DTYPES)
+    )
     a = ap.parse_args()
     flops = 2 * N**3
     print(f"{'one 128x128 @ 128x128 product':34s} {'us':>8s} {'GFLOP/s':>9s} {'x numpy':>8s}")
     mm = matmuls(a.steps)
     for k, us in mm.items():
         print(f"{k:34s} {us:8.1f} {flops / us / 1e3:9.1f} {mm['numpy'] / us:8.2f}")
-    parts = dqn_parts(a.steps)
-    print(f"\n{'DQN, MLP 128-128, batch 128':34s} {'us':>8s} {'products':>9s}")
-    for k, us in parts.items():
-        print(f"{k:34s} {us:8.1f} {us / mm['xla']:9.1f}")
-    per_step = parts["update"] + parts["env step + acting"]
-    print(
-        f"\nupdate + env step = {per_step:.0f} us: at most {1e6 / per_step:,.0f} env steps/s "
-        f"for one seed; the grad step alone caps it at {1e6 / parts['grad step']:,.0f}."
-    )
+    for dtype in a.compute_dtype:
+        parts = dqn_parts(a.steps, dtype)
+        unit = mm["xla"] if dtype == "float32" else mm["xla_bfloat16"]
+        print(f"\n{'DQN, MLP 128-128, batch 128, ' + dtype:34s} {'us':>8s} {'products':>9s}")
+        for k, us in parts.items():
+            print(f"{k:34s} {us:8.1f} {us / unit:9.1f}")
+        per_step = parts["update"] + parts["env step + acting"]
+        print(
+            f"update + env step = {per_step:.0f} us: at most {1e6 / per_step:,.0f} env "
+            f"steps/s for one seed; the grad step alone caps it at "
+            f"{1e6 / parts['grad step']:,.0f}."
+        )
 
 
 if __name__ == "__main__":

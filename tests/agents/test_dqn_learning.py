@@ -27,12 +27,18 @@ def _greedy(agent, env, params, ts, seed=0, n=300):
 
 
 @pytest.mark.parametrize(
-    "variant, density, floor",
+    "variant, density, floor, dtype",
     # Plain DQN gets no help with sparse rewards: it must learn an open 6x6 field, and less
     # well; the HER and shaped variants a cluttered one.
-    [("her", 0.15, 0.6), ("shape", 0.15, 0.6), ("dqn", 0.0, 0.4)],
+    # One HER case again in mixed precision (bfloat16 products, networks.MLP).
+    [
+        ("her", 0.15, 0.6, "float32"),
+        ("shape", 0.15, 0.6, "float32"),
+        ("dqn", 0.0, 0.4, "float32"),
+        ("her", 0.15, 0.6, "bfloat16"),
+    ],
 )
-def test_learns_a_small_mars_task(variant, density, floor):
+def test_learns_a_small_mars_task(variant, density, floor, dtype):
     env = MarsEnv(6, 6)
     params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
     cfg = DQNConfig(
@@ -43,6 +49,7 @@ def test_learns_a_small_mars_task(variant, density, floor):
         learning_starts=500,
         hidden=(64, 64),
         scene_bank=0,
+        compute_dtype=dtype,
     )
     agent, ts = _train(cfg, env, params, seeds=1)
     learned = _greedy(agent, env, params, ts)

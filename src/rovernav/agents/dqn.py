@@ -77,6 +77,9 @@ class DQNConfig(ChunkedBudget):
     """Use double-DQN targets (online argmax, target value)."""
     hidden: tuple[int, ...] = (128, 128)
     """Hidden layer widths of the Q-network MLP."""
+    compute_dtype: Literal["float32", "bfloat16"] = "float32"
+    """Precision of the hidden layers' matrix products (``networks.MLP``): ``bfloat16`` is
+    mixed precision (float32 parameters, optimizer and Q-value head)."""
     max_grad_norm: float = 10.0
     """Global gradient-norm clip."""
     her_k: int = 4
@@ -154,7 +157,7 @@ class DQN:
                 f"{type(space).__name__} (use an id without 'Continuous', or ddpg)"
             )
         self.n_actions = space.n
-        self.net = MLP(tuple(config.hidden), self.n_actions)
+        self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)
         self.horizon = env.max_episode_steps(env_params)

@@ -121,6 +121,9 @@ class HDQNConfig(ChunkedBudget):
     """Hidden widths of the low-level Q-network."""
     hi_hidden: tuple[int, ...] = (128, 128)
     """Hidden widths of the high-level Q-network."""
+    compute_dtype: Literal["float32", "bfloat16"] = "float32"
+    """Precision of both networks' hidden-layer products (``networks.MLP``): ``bfloat16``
+    is mixed precision (float32 parameters, optimizer and Q-value heads)."""
     max_grad_norm: float = 10.0
     """Global gradient-norm clip."""
     her_k: int = 4
@@ -264,8 +267,8 @@ class HDQN:
         self.offset_bits = jnp.asarray([(dr + r) * w + dc + r for dr, dc in offs], jnp.int32)
         self.n_hi = self.k_goals + len(offs)
         self.n_lo = env.action_space(env_params).n
-        self.lo_net = MLP(tuple(config.hidden), self.n_lo)
-        self.hi_net = MLP(tuple(config.hi_hidden), self.n_hi)
+        self.lo_net = MLP(tuple(config.hidden), self.n_lo, config.compute_dtype)
+        self.hi_net = MLP(tuple(config.hi_hidden), self.n_hi, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         self.venv = VmapEnv(AutoReset(env), config.num_envs)
         self.goal_steps = config.option_steps or (env.height + env.width)

@@ -5,22 +5,89 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 import optax
 
+#: The precisions a config may ask for the hidden layers' products (``MLP.compute_dtype``).
+COMPUTE_DTYPES = ("float32", "bfloat16")
 
-class MLP(nn.Module):
-    """ReLU MLP with a linear head of ``out`` units."""
 
-    hidden: Sequence[int]
-    out: int
+@jax.custom_vjp
+def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
+    """``x @ w`` of bfloat16 operands with a float32 result, and a backward pass whose two
+    products also take bfloat16 operands (the cotangent rounded to bfloat16).
+
+    Why by hand: on this CPU (2-core Intel Xeon with AMX) XLA runs a 128^3 product of
+    bfloat16 operands with a float32 result in 9 us, float32 in 31 us; but Flax's bfloat16
+    ``Dense`` returns bfloat16 (a slow kernel: DQN's gradient step 629 us vs 417 in
+    float32), and JAX's own transpose of the float32-result product multiplies a float32
+    cotangent by a bfloat16 operand (about float32's speed: 329 vs 369 us).
+    """
+    return jnp.matmul(x, w, preferred_element_type=jnp.float32)
+
+
+def _bf16_matmul_fwd(x, w):
+    return bf16_matmul(x, w), (x, w)
+
+
+def _bf16_matmul_bwd(res, g):
+    x, w = res
+    g = g.astype(jnp.bfloat16)
+    dx = jnp.matmul(g, w.T, preferred_element_type=jnp.float32).astype(x.dtype)
+    k, n = w.shape
+    # dw contracts the batch axis, the leading one of both operands, and XLA's CPU runs
+    # that form of bfloat16 product as slowly as float32: x is transposed into a real
+    # (k, batch) array first (the barrier keeps XLA from folding the transpose back into
+    # the product). Measured, MLP 52-128-128-4 at batch 128, forward and backward: 188-206
+    # us without it, 80 with it, float32 232.
+    xt = jax.lax.optimization_barrier(jnp.swapaxes(x.reshape(-1, k)[:, :, None], 0, 1)[:, :, 0])
+    dw = jnp.matmul(xt, g.reshape(-1, n), preferred_element_type=jnp.float32).astype(w.dtype)
+    return dx, dw
+
+
+bf16_matmul.defvjp(_bf16_matmul_fwd, _bf16_matmul_bwd)
+
+
+class Bf16Dense(nn.Module):
+    """``nn.Dense``'s parameters (same names, shapes and initialisers, float32) with the
+    product in bfloat16 (``bf16_matmul``) and the bias added in float32."""
+
+    features: int
 
     @nn.compact
     def __call__(self, x):
+        kernel = self.param(
+            "kernel", nn.initializers.lecun_normal(), (x.shape[-1], self.features), jnp.float32
+        )
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32)
+        y = bf16_matmul(x.astype(jnp.bfloat16), kernel.astype(jnp.bfloat16))
+        return y + bias
+
+
+class MLP(nn.Module):
+    """ReLU MLP with a linear head of ``out`` units.
+
+    ``compute_dtype="bfloat16"`` is mixed precision: the parameters, the optimizer, the
+    biases, activations and the head stay float32; the hidden layers' products (forward
+    and backward) take bfloat16 operands and accumulate in float32. On CPUs with AMX or
+    AVX512-BF16 units that runs those products several times faster; elsewhere it may be
+    slower. Measured figures: README, Speed. The parameter tree is the same either way.
+    """
+
+    hidden: Sequence[int]
+    out: int
+    compute_dtype: str = "float32"
+
+    @nn.compact
+    def __call__(self, x):
+        if self.compute_dtype not in COMPUTE_DTYPES:
+            raise ValueError(f"compute_dtype must be one of {COMPUTE_DTYPES}")
+        layer = Bf16Dense if self.compute_dtype == "bfloat16" else nn.Dense
         x = x.astype(jnp.float32)
-        for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
+        for i, h in enumerate(self.hidden):
+            x = nn.relu(layer(h, name=f"Dense_{i}")(x))
+        return nn.Dense(self.out, name=f"Dense_{len(self.hidden)}")(x)
 
 
 def clipped_adam(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
