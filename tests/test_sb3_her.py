@@ -25,11 +25,19 @@ def test_sb3_dqn_her_runs_on_mars():
     des = np.stack([obs["achieved_goal"], obs["desired_goal"], obs["desired_goal"]])
     r = base.compute_reward(ach, des, np.array([{"is_collision": False}] * 3))
     assert r.shape == (3,) and r[0] == 0.0 and r[1] == -1.0
+    # SB3's default (copy_info_dict=False) hands over empty infos: a relabelled collision
+    # would score as a step or a success, so the adapter refuses it by name.
+    with pytest.raises(ValueError, match="copy_info_dict"):
+        base.compute_reward(ach, des, [{} for _ in range(3)])
     model = DQN(
         "MultiInputPolicy",
         env,
         replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        replay_buffer_kwargs={
+            "n_sampled_goal": 4,
+            "goal_selection_strategy": "future",
+            "copy_info_dict": True,
+        },
         learning_starts=100,
         buffer_size=2_000,
         batch_size=32,

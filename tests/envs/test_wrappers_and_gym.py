@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rovernav  # noqa: F401  (registers the ids)
-from rovernav.envs.gym import ENV_SPECS, GymEnv
+from rovernav.envs.gym import ENV_SPECS, GymGoalEnv, gym_env, key_from_seed
 from rovernav.envs.mars import MarsEnv
 from rovernav.envs.wrappers import AutoReset, EpisodeStats, FlattenGoal, VmapEnv
 
@@ -103,15 +103,130 @@ def test_vector_env_same_step_autoreset():
         obs, r, term, trunc, info = v.step(np.full(8, t % 4))
         done = term | trunc
         np.testing.assert_array_equal(info["_final_obs"], done)
+        np.testing.assert_array_equal(info["_final_info"], done)
+        # Gymnasium's layout: an object array, one final observation per finished copy.
+        assert info["final_obs"].dtype == object and info["final_obs"].shape == (8,)
+        for i in range(8):
+            fin = info["final_obs"][i]
+            assert (fin is None) == (not done[i])
+            if done[i]:
+                assert v.single_observation_space.contains(fin)
+                # The ending step's info: a success ends on the goal cell.
+                if info["final_info"]["is_success"][i]:
+                    np.testing.assert_array_equal(fin["achieved_goal"], fin["desired_goal"])
         seen_done |= done.any()
         assert v.observation_space.contains(obs)
     assert seen_done
 
 
+def test_vector_seeds_follow_gymnasium():
+    v = gym.make_vec("rovernav/Mars-10x10-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    single = gym.make("rovernav/Mars-10x10-v0")
+    obs, _ = v.reset(seed=5)
+    # reset(seed=s): copy i starts as a single env reset with seed s + i.
+    for i in range(3):
+        ref, _ = single.reset(seed=5 + i)
+        for k in ref:
+            np.testing.assert_array_equal(obs[k][i], ref[k])
+    # A list seeds each copy; changing one entry changes only that copy.
+    a, _ = v.reset(seed=[0, 1, 2])
+    b, _ = v.reset(seed=[0, 1, 7])
+    np.testing.assert_array_equal(a["desired_goal"][:2], b["desired_goal"][:2])
+    c, _ = v.reset(seed=[0, None, 2])
+    np.testing.assert_array_equal(a["desired_goal"][[0, 2]], c["desired_goal"][[0, 2]])
+    for bad in ([0, 1], [0, 1, "x"], 1.5):
+        with pytest.raises(ValueError, match="seed"):
+            v.reset(seed=bad)
+
+
+def test_large_seeds_keep_their_bits():
+    e = gym.make("rovernav/Mars-20x20-v0")
+
+    def first(seed):
+        obs, _ = e.reset(seed=seed)
+        return np.concatenate([obs["achieved_goal"], obs["desired_goal"]])
+
+    # PRNGKey(3) kept only the low 32 bits: 3 and 3 + 2**32 were the same episode.
+    assert not np.array_equal(first(3), first(3 + 2**32))
+    np.testing.assert_array_equal(first(2**63 + 1), first(2**63 + 1))  # overflowed before
+    np.testing.assert_array_equal(key_from_seed(12345), jax.random.PRNGKey(12345))
+    assert first(2**70) is not None
+
+
+def test_render_modes():
+    e = gym.make("rovernav/Mars-10x10-v0", render_mode="rgb_array_list")
+    e.reset(seed=0)
+    e.step(1)
+    frames = e.render()
+    assert isinstance(frames, list) and frames and frames[0].ndim == 3
+    v = gym.make_vec(
+        "rovernav/Mars-10x10-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        render_mode="rgb_array",
+    )
+    v.reset(seed=0)
+    frames = v.render()
+    assert len(frames) == 2 and frames[0].dtype == np.uint8 and frames[0].shape[-1] == 3
+    assert gym.spec("rovernav/Mars-10x10-v0").to_json()
+
+
+@pytest.mark.parametrize(
+    "env_id, bad",
+    [
+        ("rovernav/Mars-10x10-v0", np.array([1])),
+        ("rovernav/Mars-10x10-v0", [1, 2]),
+        ("rovernav/Mars-10x10-v0", 1.0),
+        ("rovernav/KheperaPosition-v0", np.array([1])),
+        ("rovernav/KheperaPositionContinuous-v0", 0.5),
+        ("rovernav/KheperaPositionContinuous-v0", np.zeros((1, 2))),
+        ("rovernav/KheperaPositionContinuous-v0", "fast"),
+        ("rovernav/KheperaPositionContinuous-v0", None),
+    ],
+)
+def test_bad_actions_one_clear_error(env_id, bad):
+    e = gym.make(env_id)
+    e.reset(seed=0)
+    with pytest.raises(ValueError, match="not in"):
+        e.step(bad)
+
+
+def test_vector_bad_actions_and_step_before_reset():
+    v = gym.make_vec(
+        "rovernav/KheperaPositionContinuous-v0", num_envs=2, vectorization_mode="vector_entry_point"
+    )
+    with pytest.raises(RuntimeError, match="reset"):
+        v.step(np.zeros((2, 2)))
+    v.reset(seed=0)
+    v.step(np.zeros((2, 2), np.float32))  # a good one goes through
+    for bad in (np.zeros(2), np.zeros((3, 2)), 0.5):
+        with pytest.raises(ValueError, match="not in"):
+            v.step(bad)
+
+
 def test_compute_reward_batched_and_with_collision():
-    e = GymEnv(MarsEnv(10, 10))
+    e = gym_env(MarsEnv(10, 10))
+    assert isinstance(e, GymGoalEnv)
     ach = np.array([[1, 2], [3, 4], [5, 5]], np.float32)
     des = np.array([[1, 2], [3, 5], [5, 5]], np.float32)
-    np.testing.assert_array_equal(e.compute_reward(ach, des, None), [0, -1, 0])
     infos = np.array([{"is_collision": False}, {"is_collision": False}, {"is_collision": True}])
     np.testing.assert_array_equal(e.compute_reward(ach, des, infos), [0, -1, -50])
+    np.testing.assert_array_equal(e.compute_reward(ach, des, list(infos)), [0, -1, -50])
+    # (B, k, 2) goals with a (B, k) array of infos.
+    r = e.compute_reward(ach[None].repeat(2, 0), des[None].repeat(2, 0), np.stack([infos] * 2))
+    np.testing.assert_array_equal(r, [[0, -1, -50]] * 2)
+    one = e.compute_reward(ach[2], des[2], {"is_collision": True})
+    assert one.shape == () and float(one) == -50
+    # Without each transition's collision flag the reward is not knowable: refused.
+    for bad in (None, [{}] * 3, infos[:2], [{"is_collision": False}, {}, {}]):
+        with pytest.raises(ValueError, match="is_collision"):
+            e.compute_reward(ach, des, bad)
+
+
+def test_only_goal_worlds_have_compute_reward():
+    # Stable-Baselines3 takes an env with a compute_reward attribute for a goal env.
+    for env_id in ENV_SPECS:
+        env = gym.make(env_id)
+        goal = isinstance(env.observation_space, gym.spaces.Dict)
+        assert hasattr(env.unwrapped, "compute_reward") == goal, env_id
+        env.close()

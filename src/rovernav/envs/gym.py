@@ -37,20 +37,56 @@ def _py_info(info: dict) -> dict:
     return out
 
 
-def _check_discrete(space: gym.Space, actions) -> None:
-    """A ``Discrete(n)`` action (or batch of them) must be integers in ``[0, n)``: the jitted
-    step would otherwise index out of range without a word (JAX clamps). Continuous
-    actions are the env's to clip (see its docstring)."""
-    if not isinstance(space, gym.spaces.Discrete):
-        return
-    a = np.asarray(actions)
-    lo, n = int(space.start), int(space.n)
-    if not (a.dtype.kind in "iu" and np.all((a >= lo) & (a < lo + n))):
-        raise ValueError(f"action {actions!r} is not in {space} (an integer in [{lo}, {lo + n}))")
+def key_from_seed(seed: int) -> jax.Array:
+    """The PRNG key of a Gymnasium seed, keeping all of its bits.
+
+    ``jax.random.PRNGKey(seed)`` keeps only the low 32 bits where JAX runs without 64-bit
+    ints (seeds 3 and 3 + 2**32 gave the same episodes) and overflows from 2**63. A seed
+    below 2**64 becomes the key ``PRNGKey`` would make with 64-bit ints (high word, low
+    word; below 2**32 that is ``PRNGKey(seed)`` itself); larger seeds are hashed to 64 bits.
+    """
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+    if seed >= 2**64:
+        seed = int(np.random.SeedSequence(seed).generate_state(1, np.uint64)[0])
+    return jnp.asarray([seed >> 32, seed & 0xFFFFFFFF], dtype=jnp.uint32)
+
+
+def _check_action(space: gym.Space, action, batch: int | None = None) -> None:
+    """Refuse, with one line naming the space, an action the jitted step would misread.
+
+    A ``Discrete(n)`` action must be one integer in ``[0, n)`` (JAX clamps an index out of
+    range without a word, and an array of several broadcast into a shape error deep in
+    the step); a ``Box`` action must be numbers of the box's shape (out-of-range and
+    non-finite values are then the env's to clip, see its docstring). ``batch`` is the
+    vector env's copy count: one such action per copy.
+    """
+    lead = () if batch is None else (batch,)
+    what = "action" if batch is None else f"actions (one per each of the {batch} copies)"
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError):
+        a = np.asarray(None)
+    if isinstance(space, gym.spaces.Discrete):
+        lo, n = int(space.start), int(space.n)
+        ok = a.shape == lead and a.dtype.kind in "iu" and bool(np.all((a >= lo) & (a < lo + n)))
+        if not ok:
+            shape = "one integer" if batch is None else f"integers of shape {lead}"
+            raise ValueError(f"{what} {action!r} not in {space}: {shape} in [{lo}, {lo + n})")
+    elif isinstance(space, gym.spaces.Box):
+        shape = (*lead, *space.shape)
+        if a.shape != shape or a.dtype.kind not in "iuf":
+            raise ValueError(f"{what} {action!r} not in {space}: numbers of shape {shape}")
 
 
 class GymEnv(gym.Env):
-    """One functional env as a ``gymnasium.Env`` (jitted reset/step, numpy in and out)."""
+    """One functional env as a ``gymnasium.Env`` (jitted reset/step, numpy in and out).
+
+    ``gymnasium.make`` builds ``GymGoalEnv`` (with ``compute_reward``) for the goal-dict
+    worlds and this class for the others: Stable-Baselines3 takes any env with a
+    ``compute_reward`` attribute for a goal env.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -70,8 +106,8 @@ class GymEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None or self._key is None:
-            s = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
-            self._key = jax.random.PRNGKey(s)
+            s = seed if seed is not None else int(self.np_random.integers(2**63))
+            self._key = key_from_seed(s)
         self._key, k = jax.random.split(self._key)
         obs, self._state = self._reset(k, self.params)
         return _np(obs), {}
@@ -79,7 +115,7 @@ class GymEnv(gym.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset() before step()")
-        _check_discrete(self.action_space, action)
+        _check_action(self.action_space, action)
         self._key, k = jax.random.split(self._key)
         obs, self._state, r, term, trunc, info = self._step(
             k, self._state, jnp.asarray(action), self.params
@@ -89,64 +125,149 @@ class GymEnv(gym.Env):
     def render(self):
         if self._state is None:
             raise RuntimeError("call reset() before render()")
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() with render_mode=None draws nothing; make the env with "
+                "render_mode='rgb_array'"
+            )
+            return None
         return self.env.render(self._state, self.params)
 
+
+class GymGoalEnv(GymEnv):
+    """``GymEnv`` of a goal-dict world, with the goal-env ``compute_reward``."""
+
     def compute_reward(self, achieved_goal, desired_goal, info):
-        """Goal-env reward for batches (the contract Stable-Baselines3's HER uses)."""
-        collision = None
-        if info is not None:
-            infos = [info] if isinstance(info, dict) else list(np.asarray(info).ravel())
-            if infos and all(isinstance(i, dict) and "is_collision" in i for i in infos):
-                collision = np.asarray([bool(i["is_collision"]) for i in infos])
-                collision = collision.reshape(np.shape(achieved_goal)[:-1])
+        """Goal-env reward for batches (the contract Stable-Baselines3's HER uses).
+
+        A step into an obstacle is a collision whatever the goal, and only the step's
+        ``info["is_collision"]`` tells it: ``info`` must hold one info dict per transition
+        with that key. Without it a relabelled collision would score as a plain step or,
+        on the rover's own cell, as reaching the goal, so it is refused. Stable-Baselines3's
+        ``HerReplayBuffer`` passes empty dicts unless made with ``copy_info_dict=True``.
+        """
+        shape = np.shape(achieved_goal)[:-1]
+        infos = [info] if isinstance(info, dict) else list(np.asarray(info, object).ravel())
+        if (
+            info is None
+            or len(infos) != max(1, int(np.prod(shape)))
+            or not all(isinstance(i, dict) and "is_collision" in i for i in infos)
+        ):
+            raise ValueError(
+                "compute_reward needs each transition's info with 'is_collision' (one dict "
+                "per goal); with Stable-Baselines3's HerReplayBuffer pass "
+                "replay_buffer_kwargs={'copy_info_dict': True}"
+            )
+        collision = np.asarray([bool(i["is_collision"]) for i in infos]).reshape(shape)
         r = self.env.compute_reward(
             np.asarray(achieved_goal), np.asarray(desired_goal), collision, self.params
         )
         return np.asarray(r, np.float32)
 
 
+def gym_env(env: Env, params: Any = None, render_mode: str | None = None) -> GymEnv:
+    """The Gymnasium adapter of ``env``: ``GymGoalEnv`` where it has ``compute_reward``."""
+    cls = GymGoalEnv if hasattr(env, "compute_reward") else GymEnv
+    return cls(env, params=params, render_mode=render_mode)
+
+
+def _seed_list(seed, n: int) -> list:
+    """Gymnasium's vector seeding: None, an int (copy ``i`` gets ``seed + i``) or a list of
+    ``n`` ints or Nones (None: a random seed for that copy)."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else None
+    if seeds is None or len(seeds) != n:
+        raise ValueError(f"seed must be None, an int or a list of {n} ints or Nones, got {seed!r}")
+    for x in seeds:
+        if x is not None and not (isinstance(x, (int, np.integer)) and not isinstance(x, bool)):
+            raise ValueError(f"seed list entries must be ints or None, got {x!r}")
+    return [None if x is None else int(x) for x in seeds]
+
+
 class GymVectorEnv(VectorEnv):
     """``num_envs`` copies as one ``gymnasium.vector.VectorEnv``, stepped in one jit call.
 
-    Auto-reset happens in the same step (``AutoresetMode.SAME_STEP``): a finished copy
-    returns the first observation of its next episode; the last one is in
-    ``infos["final_obs"]`` (masked by ``infos["_final_obs"]``).
+    Auto-reset happens in the same step (``AutoresetMode.SAME_STEP``), with Gymnasium's
+    layout: a finished copy returns the first observation of its next episode; its last
+    observation is ``infos["final_obs"][i]`` (an object array, None for copies that did not
+    finish, masked by ``infos["_final_obs"]``) and the ending step's info is in
+    ``infos["final_info"]`` (masked by ``infos["_final_info"]``). The top-level info is the
+    step's info for every copy (``is_success`` etc. of the ending step, as in
+    ``final_info``). ``reset(seed=s)`` seeds copy ``i`` with ``s + i``, and its first
+    observation is that of ``gymnasium.make(id).reset(seed=s + i)``.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
-    def __init__(self, env: Env, num_envs: int, params: Any = None):
+    def __init__(self, env: Env, num_envs: int, params: Any = None, render_mode: str | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.env = env
         self.num_envs = int(num_envs)
+        self.render_mode = render_mode
         self.params = env.default_params if params is None else params
         self.single_observation_space = to_gym_space(env.observation_space(self.params))
         self.single_action_space = to_gym_space(env.action_space(self.params))
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._venv = VmapEnv(AutoReset(env), self.num_envs)
-        self._reset = jax.jit(self._venv.reset)
+        one = AutoReset(env)
+
+        def reset_copies(keys, params):
+            # Each copy as GymEnv.reset does it: split its seed's key, reset with one half.
+            split = jax.vmap(jax.random.split)(keys)
+            obs, state = jax.vmap(one.reset, in_axes=(0, None))(split[:, 1], params)
+            return obs, state
+
+        self._reset = jax.jit(reset_copies)
         self._step = jax.jit(self._venv.step)
         self._key = None
         self._state = None
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None or self._key is None:
-            s = int(np.random.SeedSequence(seed).generate_state(1)[0] >> 1)
-            self._key = jax.random.PRNGKey(s)
-        self._key, k = jax.random.split(self._key)
-        obs, self._state = self._reset(k, self.params)
+    def reset(self, *, seed=None, options: dict | None = None):
+        seeds = _seed_list(seed, self.num_envs)
+        if isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+        rng = np.random.default_rng()
+        seeds = [int(rng.integers(2**63)) if x is None else x for x in seeds]
+        keys = jnp.stack([key_from_seed(x) for x in seeds])
+        # The step stream: its own key, from the first copy's seed.
+        self._key = jax.random.fold_in(keys[0], self.num_envs)
+        obs, self._state = self._reset(keys, self.params)
         return _np(obs), {}
 
     def step(self, actions):
-        _check_discrete(self.single_action_space, actions)
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        _check_action(self.single_action_space, actions, self.num_envs)
         self._key, k = jax.random.split(self._key)
         obs, self._state, r, term, trunc, info = self._step(
             k, self._state, jnp.asarray(actions), self.params
         )
         info = _np(info)
         done = np.logical_or(np.asarray(term), np.asarray(trunc))
-        info["_final_obs"] = done
+        final = info.pop("final_obs")
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(done):
+            final_obs[i] = jax.tree.map(lambda x, i=i: x[i], final)
+        step_info = dict(info)
+        info["final_obs"], info["_final_obs"] = final_obs, done
+        info["final_info"], info["_final_info"] = step_info, done
         return _np(obs), np.asarray(r), np.asarray(term), np.asarray(trunc), info
+
+    def render(self):
+        """One RGB frame per copy (a tuple), with ``render_mode="rgb_array"``."""
+        if self._state is None:
+            raise RuntimeError("call reset() before render()")
+        if self.render_mode is None:
+            return None
+        return tuple(
+            self.env.render(jax.tree.map(lambda x, i=i: x[i], self._state), self.params)
+            for i in range(self.num_envs)
+        )
 
 
 @dataclass(frozen=True)
@@ -221,11 +342,20 @@ def make_env(env_id: str, **overrides) -> Env:
 
 
 def _gym_entry(spec_id: str, render_mode: str | None = None, params: Any = None, **kw):
-    return GymEnv(make_env(spec_id, **kw), params=params, render_mode=render_mode)
+    return gym_env(make_env(spec_id, **kw), params=params, render_mode=render_mode)
 
 
-def _gym_vector_entry(spec_id: str, num_envs: int = 1, params: Any = None, **kw):
-    return GymVectorEnv(make_env(spec_id, **kw), num_envs=num_envs, params=params)
+# gymnasium.make reads the entry point's render modes: with them it wraps the env for
+# render_mode="human" (HumanRendering) and "rgb_array_list" (RenderCollection).
+_gym_entry.metadata = GymEnv.metadata
+
+
+def _gym_vector_entry(
+    spec_id: str, num_envs: int = 1, params: Any = None, render_mode: str | None = None, **kw
+):
+    return GymVectorEnv(
+        make_env(spec_id, **kw), num_envs=num_envs, params=params, render_mode=render_mode
+    )
 
 
 def register_all() -> None:
@@ -235,9 +365,10 @@ def register_all() -> None:
             continue
         gym.register(
             id=spec_id,
-            entry_point=_gym_entry,
+            # Strings, not the functions: a spec with callables cannot go to JSON.
+            entry_point=f"{__name__}:_gym_entry",
             kwargs={"spec_id": spec_id},
-            vector_entry_point=_gym_vector_entry,
+            vector_entry_point=f"{__name__}:_gym_vector_entry",
             disable_env_checker=True,
         )
 
