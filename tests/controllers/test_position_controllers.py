@@ -74,6 +74,29 @@ def test_braitenberg_terms_by_hand():
     assert float(w) == pytest.approx(0.1)
 
 
+def test_braitenberg_authors_close_range_gate():
+    # side_min_range=0.05 (the authors' rule): a side-rule sensor adds nothing once its
+    # obstacle is nearer than 0.05 m, i.e. a reading of 0.75 or more; farther ones count.
+    c = BraitenbergConfig(side_min_range=0.05)
+    ir = jnp.zeros(8)
+    v, w = braitenberg_twist(0.05, 0.2, ir.at[1].set(0.8), c)  # 0.04 m: gated
+    assert float(w) == pytest.approx(0.2)
+    v, w = braitenberg_twist(0.05, 0.2, ir.at[1].set(0.8), BraitenbergConfig())  # ungated
+    assert float(w) == pytest.approx(-W)
+    v, w = braitenberg_twist(0.05, 0.0, ir.at[1].set(0.1), c)  # 0.18 m: as without the gate
+    assert float(w) == pytest.approx(-0.6, rel=1e-5)
+    # Front-left (+4) at 0.74 and front-right (-4) at 0.75 nearly cancel without the gate;
+    # with it only the 0.74 pushes (and w is clipped).
+    both = ir.at[2].set(0.74).at[4].set(0.75)
+    v, w = braitenberg_twist(0.05, 0.0, both, BraitenbergConfig())
+    assert float(w) == pytest.approx(-2 * 0.05 * 4 * (0.74 - 0.75) / 0.1, rel=1e-4)
+    v, w = braitenberg_twist(0.05, 0.0, both, c)
+    assert float(w) == pytest.approx(-W)
+    # The front rule has no gate.
+    v, w = braitenberg_twist(0.05, 0.0, ir.at[3].set(0.9), c)
+    assert float(w) == pytest.approx(-W)
+
+
 # -- whole runs -----------------------------------------------------------------------------
 # Every run uses the obstacle env; its obstacle-free twin is the same scene with the obstacle
 # rows masked out (same padded shape), so one compiled run per controller covers both arenas

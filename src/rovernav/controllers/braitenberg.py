@@ -14,6 +14,15 @@ head-on); otherwise the side rule pushes away from the nearer side with +-6 on l
 and +-4 on front-left/front-right. Back sensors carry no weight. The weights are equal and
 opposite on the two wheels, so v is the base controller's.
 
+One departure from the authors' controller (their ``Villela-Braitenberg.ipynb``): there a
+side-rule sensor adds nothing once its obstacle is nearer than 0.05 m (a reading above
+0.75), so the push stops just when the robot is closest. rovernav's default keeps every
+reading (``side_min_range = 0``); ``side_min_range = 0.05`` is the authors' rule. Our
+obstacle layout (theirs is not public) was drawn with the default; with the authors' rule
+Villela-Braitenberg and IPC-Braitenberg both collide on the four test targets with an
+obstacle in the way (178, 135, 45 and 270 degrees) and reach the other four in the same
+times (README, design notes).
+
 Sensor order (``sim.sensors``): 0 back-left, 1 left, 2 front-left, 3 front, 4 front-right,
 5 right, 6 back-right, 7 back.
 """
@@ -39,6 +48,9 @@ class BraitenbergConfig:
     #: Left-wheel weight per sensor otherwise (right = -).
     side_weights: tuple[float, ...] = (0.0, 6.0, 4.0, 0.0, -4.0, -6.0, 0.0, 0.0)
     front_sensor: int = 3  # index of the sensor that switches to the front rule
+    #: Side-rule sensors whose obstacle is nearer than this (m) add nothing (authors: 0.05).
+    side_min_range: float = 0.0
+    ir_range: float = 0.2  # m, the IR range: reading r = (ir_range - range) / ir_range
 
     def __post_init__(self):
         for name in ("front_weights", "side_weights"):
@@ -56,6 +68,9 @@ def braitenberg_twist(
         jnp.asarray(config.front_weights, jnp.float32),
         jnp.asarray(config.side_weights, jnp.float32),
     )
+    # The authors' gate: range > side_min_range, i.e. r < 1 - side_min_range / ir_range.
+    near = ir >= 1.0 - config.side_min_range / config.ir_range
+    k = jnp.where(~front & near & (config.side_min_range > 0), 0.0, k)
     push = config.v_max * jnp.dot(k, ir)  # m/s added to the left wheel, taken off the right
     w = w - 2.0 * push / config.axle_length
     return v, jnp.clip(w, -config.w_max, config.w_max)
