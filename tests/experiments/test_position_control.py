@@ -185,6 +185,30 @@ def test_classical_indices_equal_a_direct_computation(study):
     assert len(SEQUENCE_BEARINGS_DEG) == 3
 
 
+def test_separate_runs_are_the_authors_three_target_form(study):
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    out, _, _, rows = study
+    # IPC, no obstacles: TP1-TP3 as three runs from the start, as the authors' notebooks
+    # ran them; times per target, indices the mean of the three runs.
+    env = PositionEnv(continuous=True)
+    per = [
+        _direct_run(env, env.test_params(test_target=TEST_BEARINGS_DEG.index(b)), "ipc")[
+            "per_target"
+        ][0]
+        for b in SEQUENCE_BEARINGS_DEG
+    ]
+    for i in range(3):
+        ours = _value(rows, pc.SEPARATE, "free", "ipc", f"time_tp{i + 1}")
+        assert ours == pytest.approx(per[i]["time"], rel=1e-9)
+    for k in INDEX_KEYS:
+        ours = _value(rows, pc.SEPARATE, "free", "ipc", k)
+        assert ours == pytest.approx(np.mean([x[k] for x in per]), rel=1e-5), k
+    assert _value(rows, pc.SEPARATE, "free", "ipc", "success") == 1.0
+    text = (out / "report.md").read_text()
+    assert "- three-separate, free arena: DDPG / DQN / best classical" in text
+
+
 @pytest.mark.parametrize(
     "overrides, what",
     [

@@ -450,7 +450,32 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
     for k in INDEX_KEYS:
         rows.append({**base, "metric": k, "value": finite_mean([r[k] for r in reached])})
     rows.append({**base, "metric": "reached", "value": len(reached) / len(bearings)})
-    return rows, misses
+    return rows + separate_rows(rows, base, bearings), misses
+
+
+#: Table of TP1-TP3 as the authors ran them: three separate runs from the start.
+SEPARATE = "three-separate"
+
+
+def separate_rows(rows, base, bearings) -> list[dict[str, Any]]:
+    """TP1-TP3 the authors' way (their ``Exp_2_*`` notebooks): each target a separate run
+    from the start, times per target, indices the mean of the three runs; from one seed's
+    single-target ``rows`` (the TP bearings are among the test bearings). The means only
+    where all three runs got there."""
+    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG
+
+    if not set(SEQUENCE_BEARINGS_DEG) <= set(bearings):
+        return []
+    value = {r["metric"]: r["value"] for r in rows}
+    out, base = [], {**base, "table": SEPARATE}
+    for i, b in enumerate(SEQUENCE_BEARINGS_DEG):
+        out.append({**base, "metric": f"time_tp{i + 1}", "value": value[f"time@{b:g}"]})
+    done = all(np.isfinite(value[f"time@{b:g}"]) for b in SEQUENCE_BEARINGS_DEG)
+    for k in INDEX_KEYS:
+        mean = float(np.mean([value[f"{k}@{b:g}"] for b in SEQUENCE_BEARINGS_DEG]))
+        out.append({**base, "metric": k, "value": mean if done else float("nan")})
+    out.append({**base, "metric": "success", "value": float(done)})
+    return out
 
 
 def three_target_rows(arena, method, seed, tr, dt) -> tuple[list, list]:
@@ -680,7 +705,6 @@ def _with_paper(ours: str, paper: float | None) -> str:
 
 def build_tables(rows: list[dict[str, Any]]) -> dict[str, tuple[list[str], list[list[str]]]]:
     """The paper's eight tables (ours (paper)), plus TP1-TP3 as separate runs."""
-    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG
 
     g = report.group(rows)
     tables: dict[str, tuple[list[str], list[list[str]]]] = {}
@@ -733,17 +757,32 @@ def build_tables(rows: list[dict[str, Any]]) -> dict[str, tuple[list[str], list[
                 row.append(_with_paper(_fmt(g.get(("three-targets", arena, m, k)), m), paper))
             body.append(row)
         tables[f"Three targets in sequence, {where}: performance indices"] = (header, body)
-        # Supplementary: TP1-TP3 each as a separate run from the start.
-        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)"]
+        # TP1-TP3 each as a separate run from the start: how the authors' notebooks
+        # measured the paper's three-target tables (times per target, indices the mean of
+        # the three runs).
+        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)", "mean (s)", "all three reached"]
         body = []
         for m in methods:
             paper = PAPER[("three-targets", arena, m)]
             row = [LABEL[m]]
-            for i, b in enumerate(SEQUENCE_BEARINGS_DEG):
-                ours = _fmt(g.get(("one-target", arena, m, f"time@{b:g}")), m)
-                row.append(_with_paper(ours, paper[f"time_tp{i + 1}"]))
+            for k in ("time_tp1", "time_tp2", "time_tp3", "time"):
+                row.append(_with_paper(_fmt(g.get((SEPARATE, arena, m, k)), m), paper[k]))
+            succ = g.get((SEPARATE, arena, m, "success"), [])
+            row.append(f"{int(sum(succ))}/{len(succ)}")
             body.append(row)
         tables[f"TP1-TP3 as separate runs from the start, {where}"] = (header, body)
+        header = ["index"] + [LABEL[m] for m in methods]
+        body = []
+        for k in PAPER_INDEX_ORDER:
+            row = [k.upper()]
+            for m in methods:
+                paper = PAPER[("three-targets", arena, m)].get(k)
+                row.append(_with_paper(_fmt(g.get((SEPARATE, arena, m, k)), m), paper))
+            body.append(row)
+        tables[
+            f"TP1-TP3 as separate runs from the start, {where}: performance indices "
+            "(mean of the three runs)"
+        ] = (header, body)
     return tables
 
 
@@ -770,7 +809,7 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
     g = report.group(rows)
     metrics = ("time", *PAPER_INDEX_ORDER)
     lines = []
-    for task in TASKS:
+    for task in (*TASKS, SEPARATE):
         for arena in ARENAS:
             means = {
                 (m, k): finite_mean(g.get((task, arena, m, k), []))
@@ -788,7 +827,11 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                     f"{k.upper() if k != 'time' else 'time'} {d:.2f} / {q:.2f} / {c:.2f} "
                     f"({LABEL[best]}) {'holds' if ok else 'does not hold'}"
                 )
-            key, what = ("reached", "targets") if task == "one-target" else ("success", "tours")
+            key, what = {
+                "one-target": ("reached", "targets"),
+                "three-targets": ("success", "tours"),
+                SEPARATE: ("success", "TP1-TP3 sets of separate runs"),
+            }[task]
             cover = ", ".join(f"{LABEL[m]} {100 * means[m, key]:.0f} % of {what}" for m in LEARNED)
             where = "free arena" if arena == "free" else "obstacle arena"
             line = (
