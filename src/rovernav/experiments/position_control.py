@@ -726,64 +726,57 @@ def build_tables(rows: list[dict[str, Any]]) -> dict[str, tuple[list[str], list[
             )
         tables[f"One target, {where}: time to reach the target"] = (header, body)
         # One target: indices.
-        header = ["index"] + [LABEL[m] for m in methods]
-        body = []
-        for k in PAPER_INDEX_ORDER:
-            row = [k.upper()]
-            for m in methods:
-                paper = PAPER[("one-target", arena, m)].get(k)
-                row.append(_with_paper(_fmt(g.get(("one-target", arena, m, k)), m), paper))
-            body.append(row)
-        tables[f"One target, {where}: performance indices"] = (header, body)
-        # Three targets: times per TP.
-        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)", "mean (s)", "tour done"]
-        body = []
-        for m in methods:
-            paper = PAPER[("three-targets", arena, m)]
-            row = [LABEL[m]]
-            for k in ("time_tp1", "time_tp2", "time_tp3", "time"):
-                row.append(_with_paper(_fmt(g.get(("three-targets", arena, m, k)), m), paper[k]))
-            succ = g.get(("three-targets", arena, m, "success"), [])
-            row.append(f"{int(sum(succ))}/{len(succ)}")
-            body.append(row)
-        tables[f"Three targets in sequence, {where}: time per target"] = (header, body)
-        # Three targets: indices.
-        header = ["index"] + [LABEL[m] for m in methods]
-        body = []
-        for k in PAPER_INDEX_ORDER:
-            row = [k.upper()]
-            for m in methods:
-                paper = PAPER[("three-targets", arena, m)].get(k)
-                row.append(_with_paper(_fmt(g.get(("three-targets", arena, m, k)), m), paper))
-            body.append(row)
-        tables[f"Three targets in sequence, {where}: performance indices"] = (header, body)
+        tables[f"One target, {where}: performance indices"] = _index_table(
+            g, "one-target", "one-target", arena, methods
+        )
+        # Three targets: a tour; times per TP and indices.
+        tables[f"Three targets in sequence, {where}: time per target"] = _tp_table(
+            g, "three-targets", arena, methods, "tour done"
+        )
+        tables[f"Three targets in sequence, {where}: performance indices"] = _index_table(
+            g, "three-targets", "three-targets", arena, methods
+        )
         # TP1-TP3 each as a separate run from the start: how the authors' notebooks
         # measured the paper's three-target tables (times per target, indices the mean of
         # the three runs).
-        header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)", "mean (s)", "all three reached"]
-        body = []
-        for m in methods:
-            paper = PAPER[("three-targets", arena, m)]
-            row = [LABEL[m]]
-            for k in ("time_tp1", "time_tp2", "time_tp3", "time"):
-                row.append(_with_paper(_fmt(g.get((SEPARATE, arena, m, k)), m), paper[k]))
-            succ = g.get((SEPARATE, arena, m, "success"), [])
-            row.append(f"{int(sum(succ))}/{len(succ)}")
-            body.append(row)
-        tables[f"TP1-TP3 as separate runs from the start, {where}"] = (header, body)
-        header = ["index"] + [LABEL[m] for m in methods]
-        body = []
-        for k in PAPER_INDEX_ORDER:
-            row = [k.upper()]
-            for m in methods:
-                paper = PAPER[("three-targets", arena, m)].get(k)
-                row.append(_with_paper(_fmt(g.get((SEPARATE, arena, m, k)), m), paper))
-            body.append(row)
+        tables[f"TP1-TP3 as separate runs from the start, {where}"] = _tp_table(
+            g, SEPARATE, arena, methods, "all three reached"
+        )
         tables[
             f"TP1-TP3 as separate runs from the start, {where}: performance indices "
             "(mean of the three runs)"
-        ] = (header, body)
+        ] = _index_table(g, SEPARATE, "three-targets", arena, methods)
     return tables
+
+
+def _index_table(g, table: str, paper_task: str, arena: str, methods) -> tuple[list, list]:
+    """Rows ISE, IAE, ITSE, ITAE of ``table``, a column per method, the paper's figure of
+    ``paper_task`` beside each."""
+    header = ["index"] + [LABEL[m] for m in methods]
+    body = []
+    for k in PAPER_INDEX_ORDER:
+        row = [k.upper()]
+        for m in methods:
+            paper = PAPER[(paper_task, arena, m)].get(k)
+            row.append(_with_paper(_fmt(g.get((table, arena, m, k)), m), paper))
+        body.append(row)
+    return header, body
+
+
+def _tp_table(g, table: str, arena: str, methods, done_label: str) -> tuple[list, list]:
+    """Times to TP1, TP2, TP3 and their mean of ``table`` (the paper's three-target
+    figures beside them), and how many seeds got all three."""
+    header = ["method", "TP1 (s)", "TP2 (s)", "TP3 (s)", "mean (s)", done_label]
+    body = []
+    for m in methods:
+        paper = PAPER[("three-targets", arena, m)]
+        row = [LABEL[m]]
+        for k in ("time_tp1", "time_tp2", "time_tp3", "time"):
+            row.append(_with_paper(_fmt(g.get((table, arena, m, k)), m), paper[k]))
+        succ = g.get((table, arena, m, "success"), [])
+        row.append(f"{int(sum(succ))}/{len(succ)}")
+        body.append(row)
+    return header, body
 
 
 def reach_lines(rows: list[dict[str, Any]], misses: list[dict[str, Any]]) -> list[str]:
