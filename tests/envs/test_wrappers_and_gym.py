@@ -139,6 +139,20 @@ def test_vector_seeds_follow_gymnasium():
             v.reset(seed=bad)
 
 
+def test_vector_reset_without_seed_continues_the_seeded_stream():
+    def two_resets():
+        v = gym.make_vec(
+            "rovernav/Mars-10x10-v0", num_envs=3, vectorization_mode="vector_entry_point"
+        )
+        a, _ = v.reset(seed=11)
+        b, _ = v.reset()
+        return a["desired_goal"], b["desired_goal"]
+
+    (a1, b1), (_, b2) = two_resets(), two_resets()
+    np.testing.assert_array_equal(b1, b2)  # reproducible after the seeded reset
+    assert not np.array_equal(a1, b1)  # and a new draw, not the seeded episodes again
+
+
 def test_large_seeds_keep_their_bits():
     e = gym.make("rovernav/Mars-20x20-v0")
 

@@ -68,9 +68,10 @@ def braitenberg_twist(
         jnp.asarray(config.front_weights, jnp.float32),
         jnp.asarray(config.side_weights, jnp.float32),
     )
-    # The authors' gate: range > side_min_range, i.e. r < 1 - side_min_range / ir_range.
-    near = ir >= 1.0 - config.side_min_range / config.ir_range
-    k = jnp.where(~front & near & (config.side_min_range > 0), 0.0, k)
+    if config.side_min_range > 0:
+        # The authors' gate: range > side_min_range, i.e. r < 1 - side_min_range / ir_range.
+        near = ir >= 1.0 - config.side_min_range / config.ir_range
+        k = jnp.where(~front & near, 0.0, k)
     push = config.v_max * jnp.dot(k, ir)  # m/s added to the left wheel, taken off the right
     w = w - 2.0 * push / config.axle_length
     return v, jnp.clip(w, -config.w_max, config.w_max)

@@ -80,6 +80,11 @@ def _check_action(space: gym.Space, action, batch: int | None = None) -> None:
             raise ValueError(f"{what} {action!r} not in {space}: numbers of shape {shape}")
 
 
+def _check_render_mode(render_mode) -> None:
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+
+
 class GymEnv(gym.Env):
     """One functional env as a ``gymnasium.Env`` (jitted reset/step, numpy in and out).
 
@@ -91,8 +96,7 @@ class GymEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, env: Env, params: Any = None, render_mode: str | None = None):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        _check_render_mode(render_mode)
         self.env = env
         self.params = env.default_params if params is None else params
         self.render_mode = render_mode
@@ -203,8 +207,7 @@ class GymVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(self, env: Env, num_envs: int, params: Any = None, render_mode: str | None = None):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        _check_render_mode(render_mode)
         self.env = env
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
@@ -214,13 +217,11 @@ class GymVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._venv = VmapEnv(AutoReset(env), self.num_envs)
-        one = AutoReset(env)
 
         def reset_copies(keys, params):
             # Each copy as GymEnv.reset does it: split its seed's key, reset with one half.
             split = jax.vmap(jax.random.split)(keys)
-            obs, state = jax.vmap(one.reset, in_axes=(0, None))(split[:, 1], params)
-            return obs, state
+            return jax.vmap(self._venv.env.reset, in_axes=(0, None))(split[:, 1], params)
 
         self._reset = jax.jit(reset_copies)
         self._step = jax.jit(self._venv.step)
@@ -231,11 +232,20 @@ class GymVectorEnv(VectorEnv):
         seeds = _seed_list(seed, self.num_envs)
         if isinstance(seed, (int, np.integer)):
             super().reset(seed=int(seed))
-        rng = np.random.default_rng()
-        seeds = [int(rng.integers(2**63)) if x is None else x for x in seeds]
-        keys = jnp.stack([key_from_seed(x) for x in seeds])
-        # The step stream: its own key, from the first copy's seed.
-        self._key = jax.random.fold_in(keys[0], self.num_envs)
+        if all(x is not None for x in seeds):
+            keys = jnp.stack([key_from_seed(x) for x in seeds])
+            # The step stream: its own key, from the first copy's seed.
+            self._key = jax.random.fold_in(keys[0], self.num_envs)
+        else:
+            # Unseeded copies continue the env's stream (random only before any reset), so
+            # reset() after reset(seed=s) is reproducible, as in the single-env adapter.
+            if self._key is None:
+                self._key = key_from_seed(int(np.random.default_rng().integers(2**63)))
+            self._key, sub = jax.random.split(self._key)
+            drawn = jax.random.split(sub, self.num_envs)
+            keys = jnp.stack(
+                [drawn[i] if x is None else key_from_seed(x) for i, x in enumerate(seeds)]
+            )
         obs, self._state = self._reset(keys, self.params)
         return _np(obs), {}
 

@@ -450,22 +450,20 @@ def one_target_rows(arena, method, seed, traces, bearings, dt) -> tuple[list, li
     for k in INDEX_KEYS:
         rows.append({**base, "metric": k, "value": finite_mean([r[k] for r in reached])})
     rows.append({**base, "metric": "reached", "value": len(reached) / len(bearings)})
-    return rows + separate_rows(rows, base, bearings), misses
+    return rows + separate_rows(rows, base), misses
 
 
 #: Table of TP1-TP3 as the authors ran them: three separate runs from the start.
 SEPARATE = "three-separate"
 
 
-def separate_rows(rows, base, bearings) -> list[dict[str, Any]]:
+def separate_rows(rows, base) -> list[dict[str, Any]]:
     """TP1-TP3 the authors' way (their ``Exp_2_*`` notebooks): each target a separate run
     from the start, times per target, indices the mean of the three runs; from one seed's
     single-target ``rows`` (the TP bearings are among the test bearings). The means only
     where all three runs got there."""
     from rovernav.envs.position import SEQUENCE_BEARINGS_DEG
 
-    if not set(SEQUENCE_BEARINGS_DEG) <= set(bearings):
-        return []
     value = {r["metric"]: r["value"] for r in rows}
     out, base = [], {**base, "table": SEPARATE}
     for i, b in enumerate(SEQUENCE_BEARINGS_DEG):

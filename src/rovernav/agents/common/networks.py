@@ -49,20 +49,11 @@ def _bf16_matmul_bwd(res, g):
 bf16_matmul.defvjp(_bf16_matmul_fwd, _bf16_matmul_bwd)
 
 
-class Bf16Dense(nn.Module):
-    """``nn.Dense``'s parameters (same names, shapes and initialisers, float32) with the
-    product in bfloat16 (``bf16_matmul``) and the bias added in float32."""
-
-    features: int
-
-    @nn.compact
-    def __call__(self, x):
-        kernel = self.param(
-            "kernel", nn.initializers.lecun_normal(), (x.shape[-1], self.features), jnp.float32
-        )
-        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32)
-        y = bf16_matmul(x.astype(jnp.bfloat16), kernel.astype(jnp.bfloat16))
-        return y + bias
+def _bf16_dot_general(x, w, dimension_numbers, precision=None, preferred_element_type=None):
+    """``nn.Dense``'s product (``x``'s last axis against ``w``'s first, the only form Dense
+    asks for) through ``bf16_matmul``: Dense keeps its own float32 parameters, initialisers
+    and float32 bias add."""
+    return bf16_matmul(x.astype(jnp.bfloat16), w.astype(jnp.bfloat16))
 
 
 class MLP(nn.Module):
@@ -83,11 +74,11 @@ class MLP(nn.Module):
     def __call__(self, x):
         if self.compute_dtype not in COMPUTE_DTYPES:
             raise ValueError(f"compute_dtype must be one of {COMPUTE_DTYPES}")
-        layer = Bf16Dense if self.compute_dtype == "bfloat16" else nn.Dense
+        dot = _bf16_dot_general if self.compute_dtype == "bfloat16" else None
         x = x.astype(jnp.float32)
-        for i, h in enumerate(self.hidden):
-            x = nn.relu(layer(h, name=f"Dense_{i}")(x))
-        return nn.Dense(self.out, name=f"Dense_{len(self.hidden)}")(x)
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h, dot_general=dot)(x))
+        return nn.Dense(self.out)(x)
 
 
 def clipped_adam(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
