@@ -73,6 +73,7 @@ def sb3_steps_per_s(steps: int, hidden, batch: int, threads: int = 1) -> float:
     import numpy as np
     import torch
     from stable_baselines3 import DDPG
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
     import rovernav  # noqa: F401  (registers the ids)
@@ -97,6 +98,8 @@ def sb3_steps_per_s(steps: int, hidden, batch: int, threads: int = 1) -> float:
         verbose=0,
         device="cpu",
     )
+    # A logger with no outputs: SB3's default makes an empty /tmp/SB3-<time> folder per learn().
+    model.set_logger(Logger(None, []))
     model.learn(total_timesteps=WARMUP)  # fill to learning_starts
     t = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)

@@ -70,6 +70,7 @@ def sb3_steps_per_s(steps: int, hidden=HIDDEN) -> float:
     import gymnasium as gym
     import torch
     from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import Logger
 
     import rovernav  # noqa: F401
 
@@ -89,6 +90,8 @@ def sb3_steps_per_s(steps: int, hidden=HIDDEN) -> float:
         seed=0,
         verbose=0,
     )
+    # A logger with no outputs: SB3's default makes an empty /tmp/SB3-<time> folder per learn().
+    model.set_logger(Logger(None, []))
     model.learn(total_timesteps=1_000)  # fill to learning_starts
     t = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)

@@ -15,6 +15,7 @@ sb3 = pytest.importorskip("stable_baselines3", reason="bench extra not installed
 
 def test_sb3_dqn_her_runs_on_mars():
     from stable_baselines3 import DQN, HerReplayBuffer
+    from stable_baselines3.common.logger import Logger
 
     env = gym.make("rovernav/Mars-10x10-v0")
     obs, _ = env.reset(seed=0)
@@ -45,6 +46,8 @@ def test_sb3_dqn_her_runs_on_mars():
         seed=0,
         verbose=0,
     )
+    # A logger with no outputs: SB3's default makes an empty /tmp/SB3-<time> folder per learn().
+    model.set_logger(Logger(None, []))
     model.learn(total_timesteps=400)
     assert model.num_timesteps >= 400
     action, _ = model.predict(obs, deterministic=True)
