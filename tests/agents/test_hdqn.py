@@ -32,33 +32,64 @@ def obs_batch(pos, goals, visited):
 
 def test_high_level_goal_relabel_by_hand():
     ag, _ = agent()
-    goals = [[(4, 4), (0, 4)]] * 3
-    start = obs_batch([(0, 0)] * 3, goals, [[0, 0]] * 3)
-    end = obs_batch([(2, 1), (2, 1), (2, 1)], goals, [[0, 0]] * 3)
+    goals = [[(4, 4), (0, 4)]] * 5
+    start = obs_batch([(0, 0)] * 5, goals, [[0, 0]] * 5)
+    ends = [(2, 1), (2, 1), (2, 1), (0, 4), (4, 4)]
+    end = obs_batch(ends, goals, [[0, 0]] * 5)
     b = {
         "obs": start,
         "next_obs": end,
-        "ret": jnp.array([-7.0, -7.0, -7.0]),
-        "tau": jnp.array([3, 3, 3], jnp.int32),
-        "terminated": jnp.array([False, False, True]),
-        "collision": jnp.array([False, False, True]),
+        "ret": jnp.full(5, -7.0),
+        "tau": jnp.full(5, 3, jnp.int32),
+        "terminated": jnp.array([False, False, True, False, False]),
+        "collision": jnp.array([False, False, True, False, False]),
     }
-    # Row 0: relabelled with the cell it ended on; row 1: with another cell; row 2: a
-    # collision, relabelled with its end cell.
-    cell = jnp.array([[2, 1], [3, 3], [2, 1]], jnp.float32)
-    obs, ret, term, nobs = ag.relabel_hi(b, cell, jnp.array([True, True, True]))
+    # Row 0: relabelled with the cell it ended on; row 1: with a later cell (3, 3), the
+    # option having gone for slot 0's (4, 4) in vain; row 2: a collision, relabelled with
+    # its end cell; row 3: it went for slot 1's (0, 4) and got there, later cell (3, 3);
+    # row 4: it reached slot 0's (4, 4), later cell (1, 1).
+    cell = jnp.array([[2, 1], [3, 3], [2, 1], [3, 3], [1, 1]], jnp.float32)
+    action = ag.hindsight_action(start, jnp.array([1, 0, 0, 1, 0]), end["achieved_goal"])
+    np.testing.assert_array_equal(action, [1, 0, 0, 1, 0])
+    obs, ret, term, nobs, act = ag.relabel_hi(b, cell, jnp.ones(5, bool), action)
     # Rewards -1, -1, then 0 on reaching: -1 - G; not reached: -(1 + G + G^2);
     # collision on the third step: -1 - G - 50 G^2.
-    np.testing.assert_allclose(ret, [-1 - G, -(1 + G + G**2), -1 - G - 50 * G**2], rtol=1e-6)
-    np.testing.assert_array_equal(term, [True, False, True])
+    reach, miss = -1 - G, -(1 + G + G**2)
+    np.testing.assert_allclose(ret, [reach, miss, -1 - G - 50 * G**2, reach, reach], rtol=1e-6)
+    # Only the one-goal tasks that were finished, and the collision, end.
+    np.testing.assert_array_equal(term, [True, False, True, False, False])
+    # One-goal task (rows 0, 2): the cell in slot 0 (its action now), slot 1 visited.
     np.testing.assert_array_equal(obs["goals"][0], [[2, 1], [2, 1]])
-    np.testing.assert_array_equal(obs["visited"], [[0, 1]] * 3)  # slot 0 the only goal left
-    np.testing.assert_array_equal(nobs["visited"], [[1, 1], [0, 1], [0, 1]])
+    np.testing.assert_array_equal(np.asarray(obs["visited"])[[0, 2]], [[0, 1]] * 2)
+    np.testing.assert_array_equal(np.asarray(nobs["visited"])[[0, 2]], [[1, 1], [0, 1]])
+    # Two-goal task: the action's slot keeps the cell it went for, the later cell takes
+    # the other slot; the first is visited at the end only if the option got there.
+    np.testing.assert_array_equal(obs["goals"][1], [[4, 4], [3, 3]])
+    np.testing.assert_array_equal(obs["goals"][3], [[3, 3], [0, 4]])
+    np.testing.assert_array_equal(obs["goals"][4], [[4, 4], [1, 1]])
+    np.testing.assert_array_equal(np.asarray(obs["visited"])[[1, 3, 4]], [[0, 0]] * 3)
+    np.testing.assert_array_equal(np.asarray(nobs["visited"])[[1, 3, 4]], [[0, 0], [0, 1], [1, 0]])
+    np.testing.assert_array_equal(act, [0, 0, 0, 1, 0])
+    # Every action is a valid node of the relabelled goal set.
+    _, valid = ag.nodes(obs)
+    assert bool(jnp.take_along_axis(valid, act[:, None], 1).all())
     # Not relabelled: the stored values come back unchanged.
-    obs, ret, term, nobs = ag.relabel_hi(b, cell, jnp.array([False, False, False]))
+    obs, ret, term, nobs, act = ag.relabel_hi(b, cell, jnp.zeros(5, bool), action)
     np.testing.assert_array_equal(ret, b["ret"])
     np.testing.assert_array_equal(term, b["terminated"])
     np.testing.assert_array_equal(obs["goals"], start["goals"])
+    np.testing.assert_array_equal(act, action)
+
+
+def test_high_level_samples_skip_empty_columns():
+    ag, _ = agent()
+    cap = ag.hi_capacity
+    data = {"x": jnp.zeros((cap, 3))}
+    buf = HiReplay(data, jnp.array([0, 5, 2]), jnp.array([0, 5, 2]))
+    rows, cols = ag.hi_sample(buf, jax.random.PRNGKey(0))
+    cols = np.asarray(cols)
+    assert not (cols == 0).any()  # column 0 has no option yet
+    assert set(np.asarray(rows)[cols == 2]) <= {0, 1}
 
 
 def test_hindsight_action_is_the_node_reached():

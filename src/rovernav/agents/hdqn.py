@@ -524,10 +524,15 @@ class HDQN:
         return optax.huber_loss(q, jax.lax.stop_gradient(y)).mean()
 
     def hi_sample(self, buf: HiReplay, key):
-        """Indices ``(rows, cols)`` uniform over the filled options of each column."""
+        """Indices ``(rows, cols)`` uniform over every stored option: a column with
+        probability proportional to its options (never an empty one while any column has
+        one), then a row of it uniformly."""
         k1, k2 = jax.random.split(key)
         b = self.cfg.batch_size
-        cols = jax.random.randint(k1, (b,), 0, buf.size.shape[0])
+        filled = buf.size > 0
+        logits = jnp.where(filled, jnp.log(jnp.maximum(buf.size, 1).astype(jnp.float32)), -jnp.inf)
+        logits = jnp.where(filled.any(), logits, 0.0)
+        cols = jax.random.categorical(k1, logits, shape=(b,))
         size = jnp.maximum(buf.size[cols], 1)
         oldest = (buf.head[cols] - buf.size[cols]) % self.hi_capacity
         rel = jnp.floor(jax.random.uniform(k2, (b,)) * size).astype(jnp.int32)
@@ -549,21 +554,49 @@ class HDQN:
         ach = buf.data["next_obs"]["achieved_goal"]
         return replay.take(ach, (rows + off) % cap, cols)
 
-    def relabel_hi(self, b, cell, relabel):
-        """The option transitions ``b`` with the goal set replaced by ``cell`` where
-        ``relabel``: slot 0 = cell, the other slots visited; reward and termination
-        recomputed (-1 per step, 0 on the step that reaches ``cell``, -50 on collision)."""
+    def relabel_hi(self, b, cell, relabel, action):
+        """The option transitions ``b`` with their goal set replaced where ``relabel``.
+
+        ``cell`` is the end cell of this option or of a later one in the same episode;
+        ``action`` the hindsight action on the stored goal set (``hindsight_action``).
+        Returns ``obs, ret, term, nobs, action``: reward and termination recomputed (-1
+        per step, 0 on the step that visits a goal, -50 on a collision) and the action
+        re-indexed where the relabelled goal set moves it.
+
+        * The option ended on ``cell`` (or its action is a lattice node): the goal set is
+          ``cell`` alone (slot 0; the other slots visited), reached if it ended there.
+        * Otherwise the option's action indexes goal slot ``i``, whose cell ``x`` it went
+          for: the goal set becomes ``{x, cell}``, ``x`` kept in slot ``i`` (visited at
+          the end iff the option ended on it) and ``cell`` in slot 0 (slot 1 when
+          ``i = 0``), so the transition is one of a task the rover did carry out: visit
+          ``x`` now and ``cell`` later (not terminal unless it collided). With one goal
+          slot there is no room for both and the goal set stays as stored. Putting
+          ``cell`` in every slot instead would leave the action on a slot that now means
+          ``cell`` (a wrong label) or on a masked slot (a wasted sample): 9 % and 21 % of
+          high-level samples in episodes of three options.
+        """
         cfg = self.cfg
         k = self.k_goals
         obs, nobs = b["obs"], b["next_obs"]
         end = nobs["achieved_goal"]
-        reached = jnp.all(end == cell, -1) & ~b["collision"]
-        goals = jnp.broadcast_to(cell[:, None, :], obs["goals"].shape)
-        vis0 = jnp.concatenate(
-            [jnp.zeros((cell.shape[0], 1), jnp.uint8), jnp.ones((cell.shape[0], k - 1), jnp.uint8)],
-            axis=-1,
-        )
-        vis1 = vis0.at[:, 0].set(reached.astype(jnp.uint8))
+        slot = jnp.clip(action, 0, k - 1)
+        x = jnp.take_along_axis(obs["goals"], slot[:, None, None], axis=1)[:, 0]
+        ended_on_cell = jnp.all(end == cell, -1)
+        pair = (action < k) & ~ended_on_cell
+        if k < 2:
+            relabel = relabel & ~pair
+            pair = jnp.zeros_like(pair)
+        other = jnp.where(slot == 0, 1, 0)
+        ids = jnp.arange(k)[None, :]
+        in_x = pair[:, None] & (ids == slot[:, None])
+        in_cell = jnp.where(pair[:, None], ids == other[:, None], ids == 0)
+        reached_x = jnp.all(end == x, -1) & ~b["collision"]
+        reached = jnp.where(pair, reached_x, ended_on_cell & ~b["collision"])
+        goals = jnp.where(in_x[..., None], x[:, None, :], cell[:, None, :])
+        goals = jnp.broadcast_to(goals, obs["goals"].shape)
+        vis0 = jnp.where(in_x | in_cell, 0, 1).astype(jnp.uint8)
+        vis1 = jnp.where(in_x, reached[:, None], vis0).astype(jnp.uint8)
+        vis1 = jnp.where(~pair[:, None] & in_cell, reached[:, None], vis1).astype(jnp.uint8)
         m = relabel[:, None]
         m3 = relabel[:, None, None]
         obs = {
@@ -584,8 +617,11 @@ class HDQN:
         ret = ret + jnp.where(reached, last * (p.reward_goal - p.reward_step), 0.0)
         ret = ret + jnp.where(b["collision"], last * (p.reward_collision - p.reward_step), 0.0)
         ret = jnp.where(relabel, ret, b["ret"])
-        term = jnp.where(relabel, reached | b["collision"], b["terminated"])
-        return obs, ret, term, nobs
+        done = b["collision"] | (reached & ~pair)
+        term = jnp.where(relabel, done, b["terminated"])
+        moved = self.hindsight_action(obs, action, end)
+        action = jnp.where(relabel & ~pair, moved, action).astype(jnp.int32)
+        return obs, ret, term, nobs, action
 
     def hindsight_action(self, obs, action, end_cell):
         """The node the option actually ended on (first goal slot, then lattice node), or
@@ -610,8 +646,11 @@ class HDQN:
             if cfg.her_k > 0:
                 cell = self.hi_future_cells(buf, k_fut, rows, cols)
                 relabel = jax.random.uniform(k_mask, rows.shape) < cfg.her_k / (cfg.her_k + 1)
-                obs, ret, term, nobs = self.relabel_hi(b, cell, relabel)
             action = self.hindsight_action(obs, action, nobs["achieved_goal"])
+            if cfg.her_k > 0:
+                cell = self.hi_future_cells(buf, k_fut, rows, cols)
+                relabel = jax.random.uniform(k_mask, rows.shape) < cfg.her_k / (cfg.her_k + 1)
+                obs, ret, term, nobs, action = self.relabel_hi(b, cell, relabel, action)
         disc = cfg.gamma ** b["tau"].astype(jnp.float32)
         return obs, action, ret, disc, term, nobs
 
