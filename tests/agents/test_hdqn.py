@@ -81,6 +81,46 @@ def test_high_level_goal_relabel_by_hand():
     np.testing.assert_array_equal(act, action)
 
 
+def test_high_level_relabel_one_goal_slot_and_lattice_actions():
+    # One goal slot: no room for {went-for, later cell}, so such a sample keeps its goals.
+    env1 = MarsMultiEnv(5, 5, n_goals=1)
+    ag1 = make_train(HDQNConfig(num_envs=1, batch_size=8, gamma=G), env1, env1.default_params)
+    o = obs_batch([(0, 0)], [[(4, 4)]], [[0]])
+    e = obs_batch([(2, 1)], [[(4, 4)]], [[0]])
+    b = {
+        "obs": o,
+        "next_obs": e,
+        "ret": jnp.array([-7.0]),
+        "tau": jnp.array([3], jnp.int32),
+        "terminated": jnp.array([False]),
+        "collision": jnp.array([False]),
+    }
+    obs, ret, term, _, act = ag1.relabel_hi(
+        b, jnp.array([[3.0, 3.0]]), jnp.array([True]), jnp.array([0])
+    )
+    np.testing.assert_array_equal(obs["goals"], o["goals"])
+    np.testing.assert_array_equal(ret, [-7.0])
+    np.testing.assert_array_equal(act, [0])
+    # A lattice action (GDH-DQN with waypoints): the one-goal relabel, the action kept.
+    ag, _ = agent(waypoints=True)
+    k = ag.k_goals
+    goals = [[(4, 4), (0, 4)]]
+    o = obs_batch([(2, 2)], goals, [[0, 0]])  # empty window: every lattice node free
+    way = (2 + int(ag.offsets[0, 0]), 2 + int(ag.offsets[0, 1]))
+    e = obs_batch([way], goals, [[0, 0]])
+    b = {**b, "obs": o, "next_obs": e}
+    action = ag.hindsight_action(o, jnp.array([1]), e["achieved_goal"])
+    np.testing.assert_array_equal(action, [k])  # ended on the first lattice node
+    obs, ret, term, nobs, act = ag.relabel_hi(b, jnp.array([[3.0, 3.0]]), jnp.array([True]), action)
+    np.testing.assert_array_equal(obs["goals"][0], [[3, 3], [3, 3]])
+    np.testing.assert_array_equal(np.asarray(obs["visited"]), [[0, 1]])
+    np.testing.assert_array_equal(act, [k])
+    _, valid = ag.nodes(obs)
+    assert bool(valid[0, k])
+    np.testing.assert_allclose(ret, [-(1 + G + G**2)], rtol=1e-6)
+    assert not bool(term[0])
+
+
 def test_high_level_samples_skip_empty_columns():
     ag, _ = agent()
     cap = ag.hi_capacity
