@@ -134,3 +134,57 @@ def test_results_csv_long_form(tmp_path):
     assert {r["seed"] for r in got if r["metric"] == "highest"} == {"0", "1"}
     text = gdh_dqn.write_report(tmp_path, {"quick": True}, cells, rows, panels, walls, 1.0)
     assert "single-goal" in text and (tmp_path / "curves-single-goal.png").exists()
+
+
+def test_paper_claims_checked_by_hand():
+    from rovernav.experiments import gdh_dqn
+
+    def rows(table, size, values):
+        out = []
+        for agent, metrics in values.items():
+            for metric, per_seed in metrics.items():
+                for s, v in enumerate(per_seed):
+                    out.append(
+                        {
+                            "table": table,
+                            "env": size,
+                            "agent": agent,
+                            "metric": metric,
+                            "seed": s,
+                            "value": v,
+                        }
+                    )
+        return out
+
+    # Single-goal 10x10: HER 0.9 > SHAPE (0.8 + 0.9) / 2 = 0.85 > DQN 0.1 on highest; a tie
+    # on average (strict ordering: does not hold). Multi-goal 20x20: GDH 0.8 >= H-DQN 0.8
+    # (a tie holds) >= DQN-HER 0.5; GDH's collisions 0.01 above DQN-HER's 0; no H-DQN
+    # greedy success, so that metric is skipped; greedy 0.75 against the paper's 93 %.
+    r = rows(
+        "single-goal",
+        "10x10",
+        {
+            "dqn-her": {"highest": [0.9, 0.9], "average": [0.5]},
+            "dqn-shape": {"highest": [0.8, 0.9], "average": [0.5]},
+            "dqn": {"highest": [0.1], "average": [0.1]},
+        },
+    ) + rows(
+        "multi-goal",
+        "20x20",
+        {
+            "gdh-dqn": {"highest": [0.8], "collision_at_best": [0.01], "greedy_success": [0.75]},
+            "h-dqn": {"highest": [0.8], "collision_at_best": [0.2]},
+            "dqn-her": {"highest": [0.5], "collision_at_best": [0.0], "greedy_success": [0.6]},
+        },
+    )
+    cl = [c for c in gdh_dqn.cells(1, True) if c.env_id.split("Mars-")[1][:5] in ("10x10", "20x20")]
+    lines = gdh_dqn.ordering_lines(r, cl)
+    assert lines == [
+        "- single-goal 10x10, highest: DQN-HER 90.0 > DQN-SHAPE 85.0 > DQN 10.0: holds",
+        "- single-goal 10x10, average: DQN-HER 50.0 > DQN-SHAPE 50.0 > DQN 10.0: **does not hold**",
+        "- multi-goal 20x20, highest: GDH-DQN 80.0 >= H-DQN 80.0 >= DQN-HER 50.0: holds",
+        "- multi-goal 20x20, collision_at_best: GDH-DQN 1.0, H-DQN 20.0, DQN-HER 0.0: "
+        "GDH-DQN lowest **does not hold**",
+        "- multi-goal 20x20: GDH-DQN greedy success 75.0 % against the paper's highest 93 %: "
+        "short by 18.0 points",
+    ]

@@ -27,6 +27,7 @@ from rovernav.evaluation.curves import (
     seed_outcomes,
 )
 from rovernav.evaluation.curves import success_curve as _success_curve
+from rovernav.evaluation.stats import finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
@@ -126,9 +127,7 @@ def cells(seeds: int, quick: bool) -> list[Cell]:
         ("multi-goal", MULTI_ENVS, MULTI_AGENTS),
     ):
         for size in sizes:
-            cfg: dict[str, Any] = (
-                dict(QUICK) if quick else {"total_steps": FULL_STEPS[table, size]}
-            )
+            cfg: dict[str, Any] = dict(QUICK) if quick else {"total_steps": FULL_STEPS[table, size]}
             for agent in agents:
                 out.append(
                     Cell(
@@ -275,6 +274,71 @@ def budget_line(cell_list: list[Cell]) -> str:
     return ", ".join(f"{k} {v:,}" for k, v in seen.items())
 
 
+#: The paper's ordering of each table's agents, best first.
+ORDER = {"single-goal": ("dqn-her", "dqn-shape", "dqn"), "multi-goal": MULTI_AGENTS}
+AGENT_LABEL = {
+    "dqn-her": "DQN-HER",
+    "dqn-shape": "DQN-SHAPE",
+    "dqn": "DQN",
+    "gdh-dqn": "GDH-DQN",
+    "h-dqn": "H-DQN",
+}
+
+
+def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[str]:
+    """The report's check of the paper's claims on every scene of the run: its agent
+    ordering (single-goal DQN-HER > DQN-SHAPE > DQN, multi-goal GDH-DQN >= H-DQN >=
+    DQN-HER) on highest, average and greedy success; GDH-DQN's collision and timeout rates
+    at its best point the lowest; GDH-DQN's greedy success against the paper's highest.
+    Means over seeds; a scene without every agent of its table is skipped."""
+    g = report.group(rows)
+
+    def mean(table, size, agent, metric) -> float:
+        return finite_mean(g.get((table, size, agent, metric), []))
+
+    def named(order, v) -> list[str]:
+        return [f"{AGENT_LABEL[a]} {100 * x:.1f}" for a, x in zip(order, v, strict=True)]
+
+    def verdict(ok: bool) -> str:
+        return "holds" if ok else "**does not hold**"
+
+    sizes: dict[str, list[str]] = {t: [] for t in ORDER}
+    for c in cell_list:
+        if size_of(c.env_id) not in sizes[c.table]:
+            sizes[c.table].append(size_of(c.env_id))
+    lines = []
+    for table, order in ORDER.items():
+        strict = table == "single-goal"
+        sign = " > " if strict else " >= "
+        for size in sizes[table]:
+            for metric in ("highest", "average", "greedy_success"):
+                v = [mean(table, size, a, metric) for a in order]
+                if not np.all(np.isfinite(v)):
+                    continue
+                ok = all((a > b) if strict else (a >= b) for a, b in zip(v, v[1:], strict=False))
+                chain = sign.join(named(order, v))
+                lines.append(f"- {table} {size}, {metric}: {chain}: {verdict(ok)}")
+            if table != "multi-goal":
+                continue
+            for metric in ("collision_at_best", "timeout_at_best"):
+                v = [mean(table, size, a, metric) for a in order]
+                if not np.all(np.isfinite(v)):
+                    continue
+                ok = v[0] <= min(v[1:])
+                each = ", ".join(named(order, v))
+                lines.append(f"- {table} {size}, {metric}: {each}: GDH-DQN lowest {verdict(ok)}")
+            ours = mean(table, size, "gdh-dqn", "greedy_success")
+            paper = PAPER.get((table, size, "gdh-dqn"), {}).get("highest")
+            if np.isfinite(ours) and paper is not None:
+                gap = paper - 100 * ours
+                tail = "reached" if gap <= 0 else f"short by {gap:.1f} points"
+                lines.append(
+                    f"- {table} {size}: GDH-DQN greedy success {100 * ours:.1f} % against the "
+                    f"paper's highest {paper:g} %: {tail}"
+                )
+    return lines
+
+
 def write_report(
     out: Path,
     settings: dict[str, Any],
@@ -312,6 +376,9 @@ def write_report(
             f"![{table}]({figs.get(table, '')})",
             "",
         ]
+    checks = ordering_lines(rows, cell_list)
+    if checks:
+        parts += ["## The paper's claims, checked on this run", "", *checks, ""]
     parts += [
         "## Wall-clock per cell",
         "",
