@@ -643,9 +643,6 @@ class HDQN:
             b["action"],
         )
         if cfg.variant == "gdh":
-            if cfg.her_k > 0:
-                cell = self.hi_future_cells(buf, k_fut, rows, cols)
-                relabel = jax.random.uniform(k_mask, rows.shape) < cfg.her_k / (cfg.her_k + 1)
             action = self.hindsight_action(obs, action, nobs["achieved_goal"])
             if cfg.her_k > 0:
                 cell = self.hi_future_cells(buf, k_fut, rows, cols)
