@@ -134,6 +134,7 @@ def test_results_csv_long_form(tmp_path):
     assert {r["seed"] for r in got if r["metric"] == "highest"} == {"0", "1"}
     text = gdh_dqn.write_report(tmp_path, {"quick": True}, cells, rows, panels, walls, 1.0)
     assert "single-goal" in text and (tmp_path / "curves-single-goal.png").exists()
+    assert "**Quick run**" in text  # a quick run says it proves nothing
 
 
 def test_paper_claims_checked_by_hand():

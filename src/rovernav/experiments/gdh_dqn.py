@@ -367,6 +367,13 @@ def write_report(
         f"Training budget per seed (env steps, every agent of a row): {budget_line(cell_list)}.",
         "",
     ]
+    if settings.get("quick"):
+        parts += [
+            "**Quick run**: every agent trained for a few thousand steps, far too few to "
+            "learn; its tables and claim checks exercise the pipeline and say nothing about "
+            "the paper's agents.",
+            "",
+        ]
     for table, (header, body) in tables.items():
         parts += [
             f"## {table}",
