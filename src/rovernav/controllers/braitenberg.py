@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from rovernav.envs.sim.sensors import KHEPERA_IV_IR_RANGE
 from rovernav.evaluation.policy import Policy
 
 
@@ -50,7 +51,7 @@ class BraitenbergConfig:
     front_sensor: int = 3  # index of the sensor that switches to the front rule
     #: Side-rule sensors whose obstacle is nearer than this (m) add nothing (authors: 0.05).
     side_min_range: float = 0.0
-    ir_range: float = 0.2  # m, the IR range: reading r = (ir_range - range) / ir_range
+    ir_range: float = KHEPERA_IV_IR_RANGE  # m: reading r = (ir_range - range) / ir_range
 
     def __post_init__(self):
         for name in ("front_weights", "side_weights"):

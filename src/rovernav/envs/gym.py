@@ -175,18 +175,22 @@ def gym_env(env: Env, params: Any = None, render_mode: str | None = None) -> Gym
     return cls(env, params=params, render_mode=render_mode)
 
 
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
 def _seed_list(seed, n: int) -> list:
     """Gymnasium's vector seeding: None, an int (copy ``i`` gets ``seed + i``) or a list of
     ``n`` ints or Nones (None: a random seed for that copy)."""
     if seed is None:
         return [None] * n
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+    if _is_int(seed):
         return [int(seed) + i for i in range(n)]
     seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else None
     if seeds is None or len(seeds) != n:
         raise ValueError(f"seed must be None, an int or a list of {n} ints or Nones, got {seed!r}")
     for x in seeds:
-        if x is not None and not (isinstance(x, (int, np.integer)) and not isinstance(x, bool)):
+        if x is not None and not _is_int(x):
             raise ValueError(f"seed list entries must be ints or None, got {x!r}")
     return [None if x is None else int(x) for x in seeds]
 
@@ -230,7 +234,7 @@ class GymVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options: dict | None = None):
         seeds = _seed_list(seed, self.num_envs)
-        if isinstance(seed, (int, np.integer)):
+        if _is_int(seed):
             super().reset(seed=int(seed))
         if all(x is not None for x in seeds):
             keys = jnp.stack([key_from_seed(x) for x in seeds])

@@ -276,13 +276,6 @@ def budget_line(cell_list: list[Cell]) -> str:
 
 #: The paper's ordering of each table's agents, best first.
 ORDER = {"single-goal": ("dqn-her", "dqn-shape", "dqn"), "multi-goal": MULTI_AGENTS}
-AGENT_LABEL = {
-    "dqn-her": "DQN-HER",
-    "dqn-shape": "DQN-SHAPE",
-    "dqn": "DQN",
-    "gdh-dqn": "GDH-DQN",
-    "h-dqn": "H-DQN",
-}
 
 
 def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[str]:
@@ -297,7 +290,7 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
         return finite_mean(g.get((table, size, agent, metric), []))
 
     def named(order, v) -> list[str]:
-        return [f"{AGENT_LABEL[a]} {100 * x:.1f}" for a, x in zip(order, v, strict=True)]
+        return [f"{a.upper()} {100 * x:.1f}" for a, x in zip(order, v, strict=True)]
 
     def verdict(ok: bool) -> str:
         return "holds" if ok else "**does not hold**"

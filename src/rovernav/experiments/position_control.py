@@ -703,7 +703,6 @@ def _with_paper(ours: str, paper: float | None) -> str:
 
 def build_tables(rows: list[dict[str, Any]]) -> dict[str, tuple[list[str], list[list[str]]]]:
     """The paper's eight tables (ours (paper)), plus TP1-TP3 as separate runs."""
-
     g = report.group(rows)
     tables: dict[str, tuple[list[str], list[list[str]]]] = {}
     for arena in ARENAS:

@@ -40,7 +40,8 @@ def _bf16_matmul_bwd(res, g):
     # that form of bfloat16 product as slowly as float32: x is transposed into a real
     # (k, batch) array first (the barrier keeps XLA from folding the transpose back into
     # the product). Measured, MLP 52-128-128-4 at batch 128, forward and backward: 188-206
-    # us without it, 80 with it, float32 232.
+    # us without it, 80 with it, float32 232. The transpose goes through a (batch, k, 1)
+    # view: a plain ``.T`` behind the barrier makes the 128^3 dw product 62 us, this 22.
     xt = jax.lax.optimization_barrier(jnp.swapaxes(x.reshape(-1, k)[:, :, None], 0, 1)[:, :, 0])
     dw = jnp.matmul(xt, g.reshape(-1, n), preferred_element_type=jnp.float32).astype(w.dtype)
     return dx, dw
