@@ -71,7 +71,7 @@ from rovernav.agents.common.config import (
 from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
-from rovernav.envs.wrappers import AutoReset, VmapEnv
+from rovernav.envs.wrappers import ActionRepeat, AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,10 @@ class DDPGConfig(ChunkedBudget):
     scene_bank: int = 0
     """Pre-generated training scenes (0: none). The Khepera envs draw targets in ``reset``
     and have no bank; the field is the driver's contract for envs that do."""
+    action_repeat: int = 1
+    """Env steps each chosen action is held for (``wrappers.ActionRepeat``), in training
+    and in the deterministic policy; the discount per decision is then
+    ``gamma ** action_repeat`` and ``total_steps`` still counts env steps."""
 
     def validate(self) -> None:
         check_ranges(
@@ -147,6 +151,7 @@ class DDPGConfig(ChunkedBudget):
                 "batch_size",
                 "train_freq",
                 "chunk_steps",
+                "action_repeat",
             ),
             nonnegative=("gradient_steps", "learning_starts", "scene_bank"),
             discount=("gamma", "tau"),
@@ -173,7 +178,7 @@ class DDPGConfig(ChunkedBudget):
 
     @property
     def steps_per_block(self) -> int:
-        return self.num_envs * self.train_freq
+        return self.num_envs * self.train_freq * self.action_repeat
 
 
 #: The agent names the CLI knows and the config they start from.
@@ -296,7 +301,10 @@ class DDPG:
         )
         self.actor_tx = clipped_adam(config.actor_lr, config.max_grad_norm)
         self.critic_tx = clipped_adam(config.critic_lr, config.max_grad_norm)
-        self.venv = VmapEnv(AutoReset(env), config.num_envs)
+        k = config.action_repeat
+        self.gamma = config.gamma**k
+        held = env if k == 1 else ActionRepeat(env, k, config.gamma)
+        self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)
 
@@ -376,7 +384,7 @@ class DDPG:
             "next_obs": info["final_obs"],
         }
         collision = info.get("is_collision", jnp.zeros(n, bool))
-        ep_len = ts.ep_len + 1
+        ep_len = ts.ep_len + info.get("substeps", 1)  # env steps (held actions: several)
         success = info.get("is_success", jnp.zeros(n, bool))
         stats = episode_stats(done, trunc, success, collision, ep_len)
         ts = ts.replace(
@@ -396,7 +404,7 @@ class DDPG:
         nu = self.actor.apply(target_actor, nx)
         q_next = self.critic.apply(target_critic, nx, nu)
         live = 1.0 - batch["terminated"].astype(jnp.float32)
-        y = jax.lax.stop_gradient(batch["reward"] + self.cfg.gamma * live * q_next)
+        y = jax.lax.stop_gradient(batch["reward"] + self.gamma * live * q_next)
         q = self.critic.apply(critic, x, batch["u"])
         return jnp.mean((q - y) ** 2)
 
@@ -496,15 +504,10 @@ class DDPG:
     # -- the learned policy through the common contract ---------------------------
     def policy(self):
         """The deterministic actor (no noise) as a ``Policy``; its params are the actor's."""
-        from rovernav.evaluation.policy import Policy
+        from rovernav.evaluation.policy import held_policy
 
-        def init(key, params):
-            return params
-
-        def act(carry, obs, env_state, key):
-            return self.greedy_action(carry, obs), carry
-
-        return Policy(name="ddpg", init=init, act=act)
+        example = jnp.zeros(self.act_shape, jnp.float32)
+        return held_policy("ddpg", self.greedy_action, self.cfg.action_repeat, example)
 
 
 def make_train(config: DDPGConfig, env, env_params) -> DDPG:

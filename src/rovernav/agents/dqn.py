@@ -38,7 +38,7 @@ from rovernav.agents.common.config import (
 from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
-from rovernav.envs.wrappers import AutoReset, VmapEnv
+from rovernav.envs.wrappers import ActionRepeat, AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,10 @@ class DQNConfig(ChunkedBudget):
     """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
     scene_bank: int = 32_768
     """Training scenes pre-generated per run (0: generate at every reset)."""
+    action_repeat: int = 1
+    """Env steps each chosen action is held for (``wrappers.ActionRepeat``), in training
+    and in the greedy policy; the discount per decision is then ``gamma ** action_repeat``
+    and ``total_steps`` still counts env steps."""
 
     def validate(self) -> None:
         check_ranges(
@@ -103,6 +107,7 @@ class DQNConfig(ChunkedBudget):
                 "target_update_interval",
                 "chunk_steps",
                 "lr",
+                "action_repeat",
             ),
             nonnegative=("gradient_steps", "her_k", "scene_bank", "learning_starts"),
             unit=("eps_start", "eps_end", "exploration_fraction"),
@@ -113,7 +118,7 @@ class DQNConfig(ChunkedBudget):
 
     @property
     def steps_per_block(self) -> int:
-        return self.num_envs * self.train_freq
+        return self.num_envs * self.train_freq * self.action_repeat
 
 
 #: The agent names the CLI knows and the config they start from.
@@ -159,8 +164,11 @@ class DQN:
         self.n_actions = space.n
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
-        self.venv = VmapEnv(AutoReset(env), config.num_envs)
-        self.horizon = env.max_episode_steps(env_params)
+        k = config.action_repeat
+        self.gamma = config.gamma**k
+        held = env if k == 1 else ActionRepeat(env, k, config.gamma)
+        self.venv = VmapEnv(AutoReset(held), config.num_envs)
+        self.horizon = held.max_episode_steps(env_params)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         total_blocks = config.num_chunks * config.blocks_per_chunk
         decay_blocks = max(1, int(config.exploration_fraction * total_blocks))
@@ -232,7 +240,7 @@ class DQN:
         done = jnp.logical_or(term, trunc)
         collision = info.get("is_collision", jnp.zeros(n, bool))
         tr = self._transition(ts.obs, action, reward, term, done, collision, info["final_obs"])
-        ep_len = ts.ep_len + 1
+        ep_len = ts.ep_len + info.get("substeps", 1)  # env steps (held actions: several)
         success = info.get("is_success", jnp.zeros(n, bool))
         stats = episode_stats(done, trunc, success, collision, ep_len)
         ts = ts.replace(
@@ -275,7 +283,7 @@ class DQN:
             d = jnp.abs(o["desired_goal"] - o["achieved_goal"]).sum(-1)
             return -self.cfg.shaping_scale * d
 
-        return self.cfg.gamma * phi(nobs) - phi(obs)
+        return self.gamma * phi(nobs) - phi(obs)
 
     def loss(self, params, target_params, obs, action, reward, term, nobs):
         cfg = self.cfg
@@ -285,7 +293,7 @@ class DQN:
             q_next = jnp.take_along_axis(q_next_t, a_star[:, None], axis=-1)[:, 0]
         else:
             q_next = q_next_t.max(axis=-1)
-        target = reward + cfg.gamma * (1.0 - term.astype(jnp.float32)) * q_next
+        target = reward + self.gamma * (1.0 - term.astype(jnp.float32)) * q_next
         q = jnp.take_along_axis(self.q_values(params, obs), action[:, None], axis=-1)[:, 0]
         return optax.huber_loss(q, jax.lax.stop_gradient(target)).mean()
 
@@ -349,15 +357,11 @@ class DQN:
 
     # -- the learned policy through the common contract ---------------------------
     def policy(self):
-        from rovernav.evaluation.policy import Policy
+        from rovernav.evaluation.policy import held_policy
 
-        def init(key, params):
-            return params
-
-        def act(carry, obs, env_state, key):
-            return self.greedy_action(carry, obs), carry
-
-        return Policy(name=f"dqn-{self.cfg.variant}", init=init, act=act)
+        example = jnp.int32(0)
+        name = f"dqn-{self.cfg.variant}"
+        return held_policy(name, self.greedy_action, self.cfg.action_repeat, example)
 
 
 def make_train(config: DQNConfig, env, env_params) -> DQN:

@@ -5,6 +5,7 @@
 * ``VmapEnv``: a batch of copies sharing one ``params``; ``reset`` takes one key and splits.
 * ``EpisodeStats``: running return and length, reported on the step that ends an episode.
 * ``FlattenGoal``: the flat-vector view of a goal-dict env (``env.goal_input``).
+* ``ActionRepeat``: each action held for ``repeat`` steps of the wrapped env (frame skip).
 """
 
 from __future__ import annotations
@@ -167,3 +168,53 @@ class FlattenGoal(Wrapper):
         spaces = self.env.observation_space(params).spaces
         n = spaces["observation"].shape[0] + spaces["desired_goal"].shape[0]
         return Box(-1.0, 1.0, (n,), jnp.float32)
+
+
+class ActionRepeat(Wrapper):
+    """Hold each action for ``repeat`` steps of the wrapped env (Mnih et al.'s frame skip).
+
+    One step of this env is up to ``repeat`` steps of the inner one; it stops early when
+    the inner episode ends (later sub-steps change nothing). The reward is the sub-steps'
+    rewards discounted within the step, ``r_0 + discount r_1 + discount^2 r_2 + ...``, so a
+    learner that discounts its own steps by ``discount ** repeat`` sees the returns of the
+    inner env exactly (``discount=1``: the plain sum). ``info`` is the last sub-step's, with
+    each boolean entry OR-ed over the sub-steps (a target reached mid-step is kept) and
+    ``info["substeps"]`` the inner steps taken. ``max_episode_steps`` is the inner limit in
+    held steps, rounded up.
+    """
+
+    def __init__(self, env: Env, repeat: int, discount: float = 1.0):
+        super().__init__(env)
+        if int(repeat) < 1:
+            raise ValueError(f"repeat must be >= 1, got {repeat}")
+        self.repeat = int(repeat)
+        self.discount = float(discount)
+
+    def max_episode_steps(self, params) -> int:
+        return -(-self.env.max_episode_steps(params) // self.repeat)
+
+    def step_env(self, key, state, action, params):
+        keys = jax.random.split(key, self.repeat)
+        obs, s, reward, term, trunc, info = self.env.step_env(keys[0], state, action, params)
+        info = dict(info)
+        info["substeps"] = jnp.int32(1)
+
+        def sub(carry, k):
+            obs, s, ret, scale, term, trunc, info = carry
+            done = term | trunc
+            o2, s2, r2, te2, tr2, i2 = self.env.step_env(k, s, action, params)
+            scale = scale * self.discount
+            i2 = dict(i2)
+            i2["substeps"] = info["substeps"] + 1
+            merged = jax.tree.map(
+                lambda a, b: (a | b) if jnp.asarray(a).dtype == jnp.bool_ else b, info, i2
+            )
+            new = (o2, s2, ret + scale * r2, scale, te2, tr2, merged)
+            old = (obs, s, ret, scale, term, trunc, info)
+            return _where_tree(done, old, new), None
+
+        carry = (obs, s, reward, jnp.float32(1.0), term, trunc, info)
+        if self.repeat > 1:
+            carry, _ = jax.lax.scan(sub, carry, keys[1:])
+        obs, s, reward, _, term, trunc, info = carry
+        return obs, s, reward.astype(jnp.float32), term, trunc, info

@@ -23,3 +23,23 @@ class Policy:
     init: Callable[[Any, Any], Any]
     act: Callable[[Any, Any, Any, Any], tuple[Any, Any]]
     begin: Callable[[Any, Any, Any], Any] | None = None
+
+
+def held_policy(name: str, choose: Callable[[Any, Any], Any], repeat: int, example: Any) -> Policy:
+    """A learned policy's greedy choice ``choose(params, obs)`` made every ``repeat`` steps
+    of an episode and held in between, as its agent was trained (``action_repeat``; the
+    env's ``ActionRepeat`` wrapper). ``example``: an action of the right shape and dtype.
+    With ``repeat = 1`` it chooses every step."""
+    import jax.numpy as jnp
+
+    k = int(repeat)
+
+    def init(key, params):
+        return params, jnp.int32(0), jnp.zeros_like(example)
+
+    def act(carry, obs, env_state, key):
+        params, t, held = carry
+        a = jnp.where(t % k == 0, choose(params, obs), held).astype(held.dtype)
+        return a, (params, t + 1, a)
+
+    return Policy(name=name, init=init, act=act)

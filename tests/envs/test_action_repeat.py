@@ -1,0 +1,99 @@
+"""ActionRepeat (frame skip) and the held greedy policy, checked by hand."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rovernav.agents.common.config import ConfigError
+from rovernav.agents.dqn import DQN, DQNConfig
+from rovernav.envs.mars import MarsEnv
+from rovernav.envs.position import PositionEnv
+from rovernav.envs.wrappers import ActionRepeat, AutoReset
+from rovernav.evaluation.policy import held_policy
+
+
+def _corridor():
+    """1 x 5 corridor, start at 0, goal at 4: RIGHT x4 succeeds (-1 a step, 0 at the goal)."""
+    env = MarsEnv(2, 5)
+    obst = np.zeros((2, 5), bool)
+    obst[1] = True
+    return env, env.state_from_map(obst, (0, 0), (0, 4))
+
+
+def test_repeat_discounts_the_substeps_and_stops_at_the_end():
+    env, s = _corridor()
+    p = env.default_params
+    rep = ActionRepeat(env, 3, discount=0.5)
+    assert rep.max_episode_steps(p) == -(-env.max_episode_steps(p) // 3)
+    obs, s, r, term, trunc, info = rep.step(jax.random.PRNGKey(0), s, 1, p)
+    # Three moves right, -1 each: -1 - 0.5 - 0.25.
+    assert float(r) == pytest.approx(-1.75)
+    assert not bool(term) and not bool(trunc) and int(info["substeps"]) == 3
+    np.testing.assert_array_equal(obs["achieved_goal"], [0, 3])
+    # One move reaches the goal (0); the two sub-steps after the end change nothing.
+    obs, s, r, term, trunc, info = rep.step(jax.random.PRNGKey(1), s, 1, p)
+    assert float(r) == 0.0 and bool(term) and bool(info["is_success"])
+    assert int(info["substeps"]) == 1 and int(s.t) == 4
+    np.testing.assert_array_equal(obs["achieved_goal"], [0, 4])
+
+
+def test_repeat_one_is_the_env_itself():
+    env, s = _corridor()
+    p = env.default_params
+    a = env.step(jax.random.PRNGKey(0), s, 1, p)
+    b = ActionRepeat(env, 1).step(jax.random.PRNGKey(0), s, 1, p)
+    for x, y in zip(jax.tree.leaves(a[:5]), jax.tree.leaves(b[:5]), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_repeat_keeps_a_target_reached_mid_step():
+    # Straight ahead at 0.0025 m a step: TP1 0.06 m out is within 0.05 m after 5 steps; the
+    # last of the 8 sub-steps already pursues TP2, yet the step reports TP1 reached.
+    env = PositionEnv(n_targets=3)
+    p = env.make_params()
+    targets = jnp.array([[0.06, 0.0], [0.0, 0.8], [-0.8, 0.0]])
+    obs, s = env.init_state(p, targets, jnp.array([0.0, 0.0, 0.0]))
+    obs, s, r, term, trunc, info = ActionRepeat(env, 8, 0.99).step(jax.random.PRNGKey(0), s, 1, p)
+    assert bool(info["target_reached"]) and int(s.target_index) == 1
+    assert int(info["substeps"]) == 8 and int(s.t) == 8
+    assert float(s.pose[0]) == pytest.approx(8 * 0.0025, abs=1e-6)
+
+
+def test_autoreset_outside_repeat_resets_after_the_held_step():
+    env, s = _corridor()
+    p = env.default_params
+    ar = AutoReset(ActionRepeat(env, 4))
+    obs, s2, r, term, trunc, info = ar.step(jax.random.PRNGKey(0), s, 1, p)
+    assert bool(term) and float(r) == -3.0  # -1 -1 -1 then 0 at the goal (discount 1)
+    np.testing.assert_array_equal(info["final_obs"]["achieved_goal"], [0, 4])
+    assert int(s2.t) == 0
+
+
+def test_held_policy_chooses_every_k_steps():
+    pol = held_policy("t", lambda params, obs: obs + params, 3, jnp.int32(0))
+    carry = pol.init(jax.random.PRNGKey(0), jnp.int32(100))
+    acts = []
+    for t in range(7):
+        a, carry = pol.act(carry, jnp.int32(t), None, None)
+        acts.append(int(a))
+    assert acts == [100, 100, 100, 103, 103, 103, 106]
+
+
+def test_dqn_repeat_budget_discount_and_checks():
+    env = MarsEnv(10, 10)
+    p = env.default_params
+    cfg = DQNConfig(
+        variant="her",
+        action_repeat=2,
+        total_steps=4096,
+        num_envs=16,
+        chunk_steps=1024,
+        scene_bank=0,
+    )
+    agent = DQN(cfg, env, p)
+    assert cfg.steps_per_block == 32  # env steps of one vector step of held actions
+    assert agent.gamma == pytest.approx(0.98**2)
+    assert agent.horizon == 10  # (10 + 10) steps of the env, held 2 at a time
+    with pytest.raises(ConfigError, match="action_repeat"):
+        DQNConfig(action_repeat=0).validate()
