@@ -56,6 +56,29 @@ of 128 (the authors': 32), which steadies its Q-values between its three near-eq
 actions: 4 seeds, same seeds both ways, free-arena mean time 21.59 -> 20.58 s (32 of 32
 targets reached either way), obstacle-arena targets reached 11 -> 14 of 32; its cells take
 about 2.3x as long.
+
+DQN holds each choice for 8 control periods (``DQN_HOLD``: ``action_repeat = 8``, the
+frame skip of Mnih et al. 2015, ``envs.wrappers.ActionRepeat``): it chooses every 400 ms
+and learns on those decisions with the discount 0.99^8 and the 8 periods' rewards
+discounted within; the env still steps every 50 ms, d(t) is sampled every 50 ms, and DDPG
+and the classical controllers act every period. Why: in one 50 ms period an action moves
+the robot 2.5 mm and turns it 2.25 degrees, so the three actions' Q-values differ by less
+than their estimation error (the action gap shrinks with the time step: Baird 1994, Tallec
+et al. 2019). Seed 0 of a DQN trained every period in the obstacle arena (results/pc13)
+values its actions -59.75 / -60.06 / -59.75 with the front IR at 0.9 and -30.51 / -30.63 /
+-30.43 at 0.3, and every one of that study's 46 missed DQN runs with obstacles was a drive
+into an obstacle. Measured, 4 seeds (0-3), this study's other DQN settings, obstacle arena,
+test targets reached of 32 (every period, 10 seeds of results/pc13: 34 of 80): held 4
+periods with 16 / 32 / 64 gradient steps per vector step 18 / 17 / 17; held 8 with 32: 25
+(with 10 seeds 62 of 80, 19.94 s per target reached), with 128: 18; held 16 with 16: 28
+but 20.87 s per target reached. Free arena, held 8 with 32: 32 of 32 at 19.51 s per target
+(results/pc13's DQN: 74 of 80 at 20.97 s; IPC 19.85 s). So the study holds 8 periods with
+32 gradient steps per vector step of 16 envs x 8 periods: one update per 4 env steps,
+100,000 in all, and its DQN cells take about half as long. DDPG keeps one choice per
+period: held 8 with 32 steps, two of 4 seeds parked at v = 0 in the free arena (16 of 32
+reached, 22.42 s); held 4 with 64 (400,000 updates), 32 of 32 free but at 23.98 s, and 24 of
+32 with obstacles at 21.36 s; held 2 with 32 (400,000 updates), 32 of 32 free at 20.26 s
+and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18 of 32).
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000
 steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
@@ -64,6 +87,7 @@ short for the learned agents to learn; its learned rows say nothing about DQN or
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -111,12 +135,15 @@ PAPER_INDEX_ORDER = ("ise", "iae", "itse", "itae")
 #: one gradient step per env step (16 per vector step of 16 envs), as many updates as steps.
 STUDY_NETS = (64, 64)
 FULL_STEPS = 400_000
+#: DQN holds each choice for ``DQN_HOLD`` control periods (400 ms; see the module docstring).
+DQN_HOLD = 8
 FULL: dict[str, dict[str, Any]] = {
     "dqn": {
         "hidden": STUDY_NETS,
         "total_steps": FULL_STEPS,
-        "chunk_steps": 20_000,
-        "gradient_steps": 16,
+        "chunk_steps": 16_000,  # 125 vector steps of 16 envs x 8 held periods
+        "action_repeat": DQN_HOLD,
+        "gradient_steps": 32,
         "buffer_size": FULL_STEPS,
         "lr": 1e-4,
         "double_dqn": True,
@@ -975,16 +1002,23 @@ def budget_line(quick: bool) -> str:
     dqn, ddpg = b["dqn"], b["ddpg"]
     base = get_agent(LEARNED["dqn"]).base_config
     ddpg_base = get_agent(LEARNED["ddpg"]).base_config
-    updates = dqn["total_steps"] * dqn["gradient_steps"] // base.num_envs
-    batch_dqn = dqn.get("batch_size", base.batch_size)
-    batch_ddpg = ddpg.get("batch_size", ddpg_base.batch_size)
+    dqn_cfg = dataclasses.replace(base, **dqn)
+    ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
+
+    def updates(c) -> int:
+        return c.num_chunks * c.blocks_per_chunk * c.gradient_steps
+
     return (
-        f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, "
-        f"{updates:,} gradient steps (batch DQN {batch_dqn}, DDPG {batch_ddpg}); networks DQN "
+        f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
+        f"steps DQN {updates(dqn_cfg):,} (batch {dqn_cfg.batch_size}), DDPG "
+        f"{updates(ddpg_cfg):,} (batch {ddpg_cfg.batch_size}); DQN chooses every "
+        f"{dqn_cfg.action_repeat} control periods, DDPG every {ddpg_cfg.action_repeat}; "
+        "networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
         f"{ddpg.get('action_margin', 0.0):g} (the authors': 512 wide, batch 32, 800,000 "
-        "steps and updates, no margin; why the study differs: experiments/position_control.py)."
+        "steps and updates, every period, no margin; why the study differs: "
+        "experiments/position_control.py)."
     )
 
 
