@@ -97,3 +97,26 @@ def test_dqn_repeat_budget_discount_and_checks():
     assert agent.horizon == 10  # (10 + 10) steps of the env, held 2 at a time
     with pytest.raises(ConfigError, match="action_repeat"):
         DQNConfig(action_repeat=0).validate()
+
+
+def test_ddpg_repeat_discount_and_budget():
+    from rovernav.agents.ddpg import DDPGConfig, make_train
+
+    env = PositionEnv(continuous=True)
+    cfg = DDPGConfig(action_repeat=4, total_steps=4096, chunk_steps=1024)
+    agent = make_train(cfg, env, env.default_params)
+    assert cfg.steps_per_block == cfg.num_envs * cfg.train_freq * 4
+    assert agent.gamma == pytest.approx(0.99**4)
+    # The deterministic policy holds its (v, w) for 4 steps: 4 distinct choices in 16.
+    pol = agent.policy()
+    params = agent.init(jax.random.PRNGKey(0)).params
+    obs, s = env.reset(jax.random.PRNGKey(1), env.default_params)
+    carry = pol.init(jax.random.PRNGKey(2), params)
+    seen = []
+    for t in range(16):
+        a, carry = pol.act(carry, obs, s, None)
+        obs, s, *_ = env.step(jax.random.PRNGKey(t), s, a, env.default_params)
+        seen.append(tuple(np.asarray(a).round(6)))
+    for t in range(16):
+        assert seen[t] == seen[4 * (t // 4)]
+    assert len(set(seen)) > 1  # it does choose again (the observation changed)
