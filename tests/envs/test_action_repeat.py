@@ -1,5 +1,7 @@
 """ActionRepeat (frame skip) and the held greedy policy, checked by hand."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -84,7 +86,7 @@ def test_dqn_repeat_budget_discount_and_checks():
     env = MarsEnv(10, 10)
     p = env.default_params
     cfg = DQNConfig(
-        variant="her",
+        variant="dqn",
         action_repeat=2,
         total_steps=4096,
         num_envs=16,
@@ -97,6 +99,8 @@ def test_dqn_repeat_budget_discount_and_checks():
     assert agent.horizon == 10  # (10 + 10) steps of the env, held 2 at a time
     with pytest.raises(ConfigError, match="action_repeat"):
         DQNConfig(action_repeat=0).validate()
+    with pytest.raises(ConfigError, match="'her' needs action_repeat = 1"):
+        DQN(dataclasses.replace(cfg, variant="her"), env, p)
 
 
 def test_ddpg_repeat_discount_and_budget():

@@ -155,6 +155,10 @@ class DQN:
         self.goal_env = isinstance(obs_space, Dict)
         if config.variant in ("her", "shape") and not self.goal_env:
             raise ConfigError(f"variant {config.variant!r} needs a goal-conditioned env")
+        if config.variant == "her" and config.action_repeat > 1:
+            # A relabelled goal's reward is recomputed for one env step, not for the held
+            # sub-steps a stored transition spans.
+            raise ConfigError("variant 'her' needs action_repeat = 1")
         space = env.action_space(env_params)
         if not isinstance(space, Discrete):
             raise ConfigError(
