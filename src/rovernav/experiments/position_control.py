@@ -78,7 +78,10 @@ but 20.87 s per target reached. Free arena, held 8 with 32: 32 of 32 at 19.51 s 
 period: held 8 with 32 steps, two of 4 seeds parked at v = 0 in the free arena (16 of 32
 reached, 22.42 s); held 4 with 64 (400,000 updates), 32 of 32 free but at 23.98 s, and 24 of
 32 with obstacles at 21.36 s; held 2 with 32 (400,000 updates), 32 of 32 free at 20.26 s
-and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18 of 32).
+and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18 of 32);
+every period with batch 128 instead of 32, 32 of 32 free at 19.87 s and 17 of 32 with
+obstacles. The study's DQN with twice the budget (800,000 env steps, 4 seeds): 24 of 32
+obstacle-arena targets against 22 of 32 for the same seeds at 400,000 (results/pc15).
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000
 steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
