@@ -50,14 +50,19 @@ def test_repeat_one_is_the_env_itself():
 
 
 def test_repeat_keeps_a_target_reached_mid_step():
-    # Straight ahead at 0.0025 m a step: TP1 0.06 m out is within 0.05 m after 5 steps; the
+    # Straight ahead at 0.0025 m a step: TP1 0.061 m out is within 0.05 m after 5 steps; the
     # last of the 8 sub-steps already pursues TP2, yet the step reports TP1 reached.
     env = PositionEnv(n_targets=3)
     p = env.make_params()
-    targets = jnp.array([[0.06, 0.0], [0.0, 0.8], [-0.8, 0.0]])
+    targets = jnp.array([[0.061, 0.0], [0.0, 0.8], [-0.8, 0.0]])
     obs, s = env.init_state(p, targets, jnp.array([0.0, 0.0, 0.0]))
     obs, s, r, term, trunc, info = ActionRepeat(env, 8, 0.99).step(jax.random.PRNGKey(0), s, 1, p)
     assert bool(info["target_reached"]) and int(s.target_index) == 1
+    # The reward terms are held-step sums like the reward: +100 for TP1 in them, and the
+    # seven -d^2 of the other sub-steps, discounted.
+    terms = info["reward_terms"]
+    assert float(sum(terms.values())) == pytest.approx(float(r), rel=1e-6)
+    assert float(terms["goal"]) == pytest.approx(100.0 * 0.99**4, rel=1e-6)
     assert int(info["substeps"]) == 8 and int(s.t) == 8
     assert float(s.pose[0]) == pytest.approx(8 * 0.0025, abs=1e-6)
 
@@ -101,6 +106,11 @@ def test_dqn_repeat_budget_discount_and_checks():
         DQNConfig(action_repeat=0).validate()
     with pytest.raises(ConfigError, match="'her' needs action_repeat = 1"):
         DQN(dataclasses.replace(cfg, variant="her"), env, p)
+    # A time limit inside a held step would bootstrap with the wrong discount: refused.
+    with pytest.raises(ConfigError, match="must divide the env's step limit \\(20 steps\\)"):
+        DQN(dataclasses.replace(cfg, action_repeat=3), env, p)
+    with pytest.raises(ConfigError, match="action_repeat must be an integer"):
+        dataclasses.replace(cfg, action_repeat=2.5).validate()
 
 
 def test_ddpg_repeat_discount_and_budget():

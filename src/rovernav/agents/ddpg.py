@@ -138,8 +138,10 @@ class DDPGConfig(ChunkedBudget):
     and have no bank; the field is the driver's contract for envs that do."""
     action_repeat: int = 1
     """Env steps each chosen action is held for (``wrappers.ActionRepeat``), in training
-    and in the deterministic policy; the discount per decision is then
-    ``gamma ** action_repeat`` and ``total_steps`` still counts env steps."""
+    and in the deterministic policy; it must divide the env's step limit. The discount per
+    decision is then ``gamma ** action_repeat`` and the exploration noise moves once per
+    decision; ``total_steps`` counts decisions times ``action_repeat`` (a hold cut short
+    by the episode's end counts whole)."""
 
     def validate(self) -> None:
         check_ranges(
@@ -175,6 +177,8 @@ class DDPGConfig(ChunkedBudget):
                 f"(len(critic_hidden)), got {self.critic_action_layer}"
             )
         check_replay(self)
+        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int):
+            raise ConfigError(f"action_repeat must be an integer, got {self.action_repeat!r}")
 
     @property
     def steps_per_block(self) -> int:
@@ -302,6 +306,11 @@ class DDPG:
         self.actor_tx = clipped_adam(config.actor_lr, config.max_grad_norm)
         self.critic_tx = clipped_adam(config.critic_lr, config.max_grad_norm)
         k = config.action_repeat
+        limit = env.max_episode_steps(env_params)
+        if k > 1 and limit % k:
+            # A time limit inside a held step would bootstrap with gamma**k where fewer
+            # sub-steps ran.
+            raise ConfigError(f"action_repeat {k} must divide the env's step limit ({limit} steps)")
         self.gamma = config.gamma**k
         held = env if k == 1 else ActionRepeat(env, k, config.gamma)
         self.venv = VmapEnv(AutoReset(held), config.num_envs)

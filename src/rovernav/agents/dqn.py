@@ -92,8 +92,10 @@ class DQNConfig(ChunkedBudget):
     """Training scenes pre-generated per run (0: generate at every reset)."""
     action_repeat: int = 1
     """Env steps each chosen action is held for (``wrappers.ActionRepeat``), in training
-    and in the greedy policy; the discount per decision is then ``gamma ** action_repeat``
-    and ``total_steps`` still counts env steps."""
+    and in the greedy policy; it must divide the env's step limit. The discount per
+    decision is then ``gamma ** action_repeat``; ``total_steps`` counts decisions times
+    ``action_repeat`` (a hold cut short by the episode's end counts whole, so a few env
+    steps fewer run: 0.3 % with random actions on the Khepera task held 8)."""
 
     def validate(self) -> None:
         check_ranges(
@@ -114,6 +116,8 @@ class DQNConfig(ChunkedBudget):
             discount=("gamma",),
         )
         check_replay(self)
+        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int):
+            raise ConfigError(f"action_repeat must be an integer, got {self.action_repeat!r}")
         check_widths(self, "hidden")
 
     @property
@@ -169,6 +173,11 @@ class DQN:
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         k = config.action_repeat
+        limit = env.max_episode_steps(env_params)
+        if k > 1 and limit % k:
+            # A time limit inside a held step would bootstrap with gamma**k where fewer
+            # sub-steps ran.
+            raise ConfigError(f"action_repeat {k} must divide the env's step limit ({limit} steps)")
         self.gamma = config.gamma**k
         held = env if k == 1 else ActionRepeat(env, k, config.gamma)
         self.venv = VmapEnv(AutoReset(held), config.num_envs)

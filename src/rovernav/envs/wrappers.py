@@ -177,10 +177,12 @@ class ActionRepeat(Wrapper):
     the inner episode ends (later sub-steps change nothing). The reward is the sub-steps'
     rewards discounted within the step, ``r_0 + discount r_1 + discount^2 r_2 + ...``, so a
     learner that discounts its own steps by ``discount ** repeat`` sees the returns of the
-    inner env exactly (``discount=1``: the plain sum). ``info`` is the last sub-step's, with
-    each boolean entry OR-ed over the sub-steps (a target reached mid-step is kept) and
-    ``info["substeps"]`` the inner steps taken. ``max_episode_steps`` is the inner limit in
-    held steps, rounded up.
+    inner env exactly (``discount=1``: the plain sum) as long as a time limit never falls
+    inside a held step (the agents refuse a ``repeat`` that does not divide the limit).
+    ``info`` is the last sub-step's, with each boolean entry OR-ed over the sub-steps (a
+    target reached mid-step is kept), ``info["reward_terms"]`` (if the env gives it)
+    discounted and summed like the reward, and ``info["substeps"]`` the inner steps taken.
+    ``max_episode_steps`` is the inner limit in held steps, rounded up.
     """
 
     def __init__(self, env: Env, repeat: int, discount: float = 1.0):
@@ -209,6 +211,10 @@ class ActionRepeat(Wrapper):
             merged = jax.tree.map(
                 lambda a, b: (a | b) if jnp.asarray(a).dtype == jnp.bool_ else b, info, i2
             )
+            if "reward_terms" in info:
+                merged["reward_terms"] = jax.tree.map(
+                    lambda a, b: a + scale * b, info["reward_terms"], i2["reward_terms"]
+                )
             new = (o2, s2, ret + scale * r2, scale, te2, tr2, merged)
             old = (obs, s, ret, scale, term, trunc, info)
             return _where_tree(done, old, new), None

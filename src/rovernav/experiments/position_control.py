@@ -33,7 +33,8 @@ networks and 25,000 updates in 200,000 steps (measured, one seed), DDPG reached 
 target at all (every episode ran into the time limit) and DQN reached them in the free
 arena but none in the obstacle arena. So the full study keeps the authors' one gradient
 step per env step and shrinks the networks to 64-64 (``STUDY_NETS``), which is what fits:
-400,000 steps and 400,000 updates per seed (``FULL_STEPS``), every seed of an agent
+400,000 steps per seed (``FULL_STEPS``) and one update per step after the 10,000-step
+warm-up (390,000), every seed of an agent
 vmapped in one program. Measured on one seed before choosing (200,000 steps, training
 targets, greedy): DDPG 64-64 reached 100 % free / 69 % with obstacles, DQN 64-64 100 % /
 42 %; at 400,000 steps DDPG with obstacles 78 %. The learning rates: DDPG Lillicrap et
@@ -74,24 +75,26 @@ periods with 16 / 32 / 64 gradient steps per vector step 18 / 17 / 17; held 8 wi
 but 20.87 s per target reached. Free arena, held 8 with 32: 32 of 32 at 19.51 s per target
 (results/pc13's DQN: 74 of 80 at 20.97 s; IPC 19.85 s). So the study holds 8 periods with
 32 gradient steps per vector step of 16 envs x 8 periods: one update per 4 env steps,
-100,000 in all, and its DQN cells take about half as long. DDPG keeps one choice per
+97,472 in all after the 10,000-step warm-up, and its DQN cells take about two thirds as
+long. DDPG keeps one choice per
 period: held 8 with 32 steps, two of 4 seeds parked at v = 0 in the free arena (16 of 32
-reached, 22.42 s); held 4 with 64 (400,000 updates), 32 of 32 free but at 23.98 s, and 24 of
-32 with obstacles at 21.36 s; held 2 with 32 (400,000 updates), 32 of 32 free at 20.26 s
+reached, 22.42 s); held 4 with 64 (one update per env step), 32 of 32 free but at 23.98 s, and 24 of
+32 with obstacles at 21.36 s; held 2 with 32 (one update per env step), 32 of 32 free at 20.26 s
 and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18 of 32);
 every period with batch 128 instead of 32, 32 of 32 free at 19.87 s and 17 of 32 with
 obstacles. The study's DQN with twice the budget (800,000 env steps, 4 seeds): 24 of 32
 obstacle-arena targets against 22 of 32 for the same seeds at 400,000 (results/pc15).
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
-``--quick`` runs 2 seeds for 16,000
-steps (one gradient step per 16 env steps): the same code path in a few minutes, far too
-short for the learned agents to learn; its learned rows say nothing about DQN or DDPG.
+``--quick`` runs 2 seeds for 16,000 steps (one gradient step per vector step: per 16 env
+steps for DDPG, 128 for the held DQN): the same code path in a few minutes, far too short
+for the learned agents to learn; its learned rows say nothing about DQN or DDPG.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -1009,7 +1012,10 @@ def budget_line(quick: bool) -> str:
     ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
 
     def updates(c) -> int:
-        return c.num_chunks * c.blocks_per_chunk * c.gradient_steps
+        # Gradient steps start once the warm-up (``learning_starts`` env steps) is in.
+        blocks = c.num_chunks * c.blocks_per_chunk
+        warm = math.ceil(c.learning_starts / c.steps_per_block)
+        return max(0, blocks - warm) * c.gradient_steps
 
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
