@@ -73,7 +73,11 @@ test targets reached of 32 (every period, 10 seeds of results/pc13: 34 of 80): h
 periods with 16 / 32 / 64 gradient steps per vector step 18 / 17 / 17; held 8 with 32: 25
 (with 10 seeds 62 of 80, 19.94 s per target reached), with 128: 18; held 16 with 16: 28
 but 20.87 s per target reached. Free arena, held 8 with 32: 32 of 32 at 19.51 s per target
-(results/pc13's DQN: 74 of 80 at 20.97 s; IPC 19.85 s). So the study holds 8 periods with
+(results/pc13's DQN: 74 of 80 at 20.97 s; IPC 19.85 s); held 16 with 16, 31 of 32 at
+20.00 s. These are test-target figures; greedy success on the training task (0.8 m targets,
+random heading) agrees in the free arena (held 8: 100 %, held 16: 98.4 %) and puts 16 ahead
+with obstacles (94.5 % against 75.3 %; held 4 with 16: 62.7 %), a trade of obstacle-arena
+reach against time that the study settles at 8. So the study holds 8 periods with
 32 gradient steps per vector step of 16 envs x 8 periods: one update per 4 env steps,
 97,472 in all after the 10,000-step warm-up, and its DQN cells take about two thirds as
 long. DDPG keeps one choice per
