@@ -13,14 +13,7 @@ from rovernav.envs.mars import MarsEnv
 from rovernav.envs.position import PositionEnv
 from rovernav.envs.wrappers import ActionRepeat, AutoReset
 from rovernav.evaluation.policy import held_policy
-
-
-def _corridor():
-    """1 x 5 corridor, start at 0, goal at 4: RIGHT x4 succeeds (-1 a step, 0 at the goal)."""
-    env = MarsEnv(2, 5)
-    obst = np.zeros((2, 5), bool)
-    obst[1] = True
-    return env, env.state_from_map(obst, (0, 0), (0, 4))
+from tests.envs.test_wrappers_and_gym import _corridor
 
 
 def test_repeat_discounts_the_substeps_and_stops_at_the_end():
@@ -110,7 +103,7 @@ def test_dqn_repeat_budget_discount_and_checks():
     with pytest.raises(ConfigError, match="must divide the env's step limit \\(20 steps\\)"):
         DQN(dataclasses.replace(cfg, action_repeat=3), env, p)
     with pytest.raises(ConfigError, match="action_repeat must be an integer"):
-        dataclasses.replace(cfg, action_repeat=2.5).validate()
+        DQN(dataclasses.replace(cfg, action_repeat=2.5), env, p)
 
 
 def test_ddpg_repeat_discount_and_budget():

@@ -67,11 +67,12 @@ from rovernav.agents.common.config import (
     check_ranges,
     check_replay,
     check_widths,
+    held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
-from rovernav.envs.wrappers import ActionRepeat, AutoReset, VmapEnv
+from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
@@ -177,8 +178,6 @@ class DDPGConfig(ChunkedBudget):
                 f"(len(critic_hidden)), got {self.critic_action_layer}"
             )
         check_replay(self)
-        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int):
-            raise ConfigError(f"action_repeat must be an integer, got {self.action_repeat!r}")
 
     @property
     def steps_per_block(self) -> int:
@@ -305,14 +304,7 @@ class DDPG:
         )
         self.actor_tx = clipped_adam(config.actor_lr, config.max_grad_norm)
         self.critic_tx = clipped_adam(config.critic_lr, config.max_grad_norm)
-        k = config.action_repeat
-        limit = env.max_episode_steps(env_params)
-        if k > 1 and limit % k:
-            # A time limit inside a held step would bootstrap with gamma**k where fewer
-            # sub-steps ran.
-            raise ConfigError(f"action_repeat {k} must divide the env's step limit ({limit} steps)")
-        self.gamma = config.gamma**k
-        held = env if k == 1 else ActionRepeat(env, k, config.gamma)
+        held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
         self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)

@@ -34,11 +34,12 @@ from rovernav.agents.common.config import (
     check_ranges,
     check_replay,
     check_widths,
+    held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
-from rovernav.envs.wrappers import ActionRepeat, AutoReset, VmapEnv
+from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
 @dataclass(frozen=True)
@@ -116,8 +117,6 @@ class DQNConfig(ChunkedBudget):
             discount=("gamma",),
         )
         check_replay(self)
-        if isinstance(self.action_repeat, bool) or not isinstance(self.action_repeat, int):
-            raise ConfigError(f"action_repeat must be an integer, got {self.action_repeat!r}")
         check_widths(self, "hidden")
 
     @property
@@ -172,14 +171,7 @@ class DQN:
         self.n_actions = space.n
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
-        k = config.action_repeat
-        limit = env.max_episode_steps(env_params)
-        if k > 1 and limit % k:
-            # A time limit inside a held step would bootstrap with gamma**k where fewer
-            # sub-steps ran.
-            raise ConfigError(f"action_repeat {k} must divide the env's step limit ({limit} steps)")
-        self.gamma = config.gamma**k
-        held = env if k == 1 else ActionRepeat(env, k, config.gamma)
+        held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
         self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.horizon = held.max_episode_steps(env_params)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)

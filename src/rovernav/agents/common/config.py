@@ -158,3 +158,26 @@ def check_replay(cfg: Any) -> None:
         raise ConfigError(
             f"batch_size ({cfg.batch_size}) must be at most buffer_size ({cfg.buffer_size})"
         )
+
+
+def held_env(env: Any, env_params: Any, repeat: Any, gamma: float) -> tuple[Any, float]:
+    """The env an agent with ``action_repeat = repeat`` acts on (``wrappers.ActionRepeat``
+    when ``repeat > 1``, discounting the held sub-steps by ``gamma``) and its discount per
+    decision, ``gamma ** repeat``.
+
+    Raises ``ConfigError`` for a non-integer ``repeat`` or one that does not divide the
+    env's step limit: a time limit inside a held step would bootstrap with
+    ``gamma ** repeat`` where fewer sub-steps ran.
+    """
+    from rovernav.envs.wrappers import ActionRepeat
+
+    if isinstance(repeat, bool) or not isinstance(repeat, int):
+        raise ConfigError(f"action_repeat must be an integer, got {repeat!r}")
+    if repeat == 1:
+        return env, gamma
+    limit = env.max_episode_steps(env_params)
+    if limit % repeat:
+        raise ConfigError(
+            f"action_repeat {repeat} must divide the env's step limit ({limit} steps)"
+        )
+    return ActionRepeat(env, repeat, gamma), gamma**repeat
