@@ -71,7 +71,9 @@ values its actions -59.75 / -60.06 / -59.75 with the front IR at 0.9 and -30.51 
 into an obstacle. Measured, 4 seeds (0-3), this study's other DQN settings, obstacle arena,
 test targets reached of 32 (every period, 10 seeds of results/pc13: 34 of 80): held 4
 periods with 16 / 32 / 64 gradient steps per vector step 18 / 17 / 17; held 8 with 32: 25
-(with 10 seeds 62 of 80, 19.94 s per target reached), with 128: 18; held 16 with 16: 28
+(with 10 seeds 62 of 80, 19.94 s per target reached; these runs used 20,000-step
+chunks, and the study's 16,000-step ones, which shift epsilon's and the updates' schedule
+slightly, give 55 of 80 in results/pc15), with 128: 18; held 16 with 16: 28
 but 20.87 s per target reached. Free arena, held 8 with 32: 32 of 32 at 19.51 s per target
 (results/pc13's DQN: 74 of 80 at 20.97 s; IPC 19.85 s); held 16 with 16, 31 of 32 at
 20.00 s. These are test-target figures; greedy success on the training task (0.8 m targets,
