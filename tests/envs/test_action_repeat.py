@@ -93,6 +93,9 @@ def test_dqn_repeat_budget_discount_and_checks():
     )
     agent = DQN(cfg, env, p)
     assert cfg.steps_per_block == 32  # env steps of one vector step of held actions
+    # 4,096 env steps = 128 blocks of 32; warm-up 2,000 steps = 63 blocks; 2 steps a block.
+    assert cfg.learn_after_blocks == agent.learn_after_blocks == 63
+    assert cfg.gradient_updates == (128 - 63) * 2
     assert agent.gamma == pytest.approx(0.98**2)
     assert agent.horizon == 10  # (10 + 10) steps of the env, held 2 at a time
     with pytest.raises(ConfigError, match="action_repeat"):

@@ -307,7 +307,7 @@ class DDPG:
         held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
         self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
-        self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)
+        self.learn_after_blocks = config.learn_after_blocks
 
     # -- inputs and actions -------------------------------------------------------
     def net_input(self, obs: jax.Array) -> jax.Array:

@@ -18,7 +18,6 @@ seeds and jits once.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -178,7 +177,7 @@ class DQN:
         total_blocks = config.num_chunks * config.blocks_per_chunk
         decay_blocks = max(1, int(config.exploration_fraction * total_blocks))
         self.eps = optax.linear_schedule(config.eps_start, config.eps_end, decay_blocks)
-        self.learn_after_blocks = math.ceil(config.learning_starts / config.steps_per_block)
+        self.learn_after_blocks = config.learn_after_blocks
 
     # -- network input ------------------------------------------------------------
     def net_input(self, obs):

@@ -44,7 +44,6 @@ vmaps over seeds and jits once.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -282,7 +281,7 @@ class HDQN:
         self.lo_eps = optax.linear_schedule(
             config.eps_start, config.eps_end, max(1, int(config.lo_exploration_fraction * total))
         )
-        self.learn_after = math.ceil(config.learning_starts / config.num_envs)
+        self.learn_after = config.learn_after_blocks
         self._scale = jnp.asarray([env.height, env.width], jnp.float32)
 
     # -- nodes and inputs -----------------------------------------------------------

@@ -39,7 +39,10 @@ def held_policy(name: str, choose: Callable[[Any, Any], Any], repeat: int, examp
 
     def act(carry, obs, env_state, key):
         params, t, held = carry
-        a = jnp.where(t % k == 0, choose(params, obs), held).astype(held.dtype)
+        a = choose(params, obs)
+        if k > 1:
+            a = jnp.where(t % k == 0, a, held)
+        a = a.astype(held.dtype)
         return a, (params, t + 1, a)
 
     return Policy(name=name, init=init, act=act)

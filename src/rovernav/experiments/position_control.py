@@ -100,7 +100,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -143,8 +142,9 @@ TEST_KEY = 2022
 #: Index order of the paper's tables.
 PAPER_INDEX_ORDER = ("ise", "iae", "itse", "itae")
 
-#: Budget of the full study (see the module docstring), per learned agent: networks 64-64,
-#: one gradient step per env step (16 per vector step of 16 envs), as many updates as steps.
+#: Budget of the full study (see the module docstring), per learned agent: networks 64-64;
+#: DDPG one gradient step per env step (16 per vector step of 16 envs), DQN one per 4 (32
+#: per vector step of 16 envs x 8 held periods).
 STUDY_NETS = (64, 64)
 FULL_STEPS = 400_000
 #: DQN holds each choice for ``DQN_HOLD`` control periods (400 ms; see the module docstring).
@@ -1017,16 +1017,10 @@ def budget_line(quick: bool) -> str:
     dqn_cfg = dataclasses.replace(base, **dqn)
     ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
 
-    def updates(c) -> int:
-        # Gradient steps start once the warm-up (``learning_starts`` env steps) is in.
-        blocks = c.num_chunks * c.blocks_per_chunk
-        warm = math.ceil(c.learning_starts / c.steps_per_block)
-        return max(0, blocks - warm) * c.gradient_steps
-
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
-        f"steps DQN {updates(dqn_cfg):,} (batch {dqn_cfg.batch_size}), DDPG "
-        f"{updates(ddpg_cfg):,} (batch {ddpg_cfg.batch_size}); DQN chooses every "
+        f"steps DQN {dqn_cfg.gradient_updates:,} (batch {dqn_cfg.batch_size}), DDPG "
+        f"{ddpg_cfg.gradient_updates:,} (batch {ddpg_cfg.batch_size}); DQN chooses every "
         f"{dqn_cfg.action_repeat} control periods, DDPG every {ddpg_cfg.action_repeat}; "
         "networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "

@@ -30,7 +30,8 @@ def chunk_plan(total_steps: int, chunk_steps: int, steps_per_block: int) -> tupl
 
 class ChunkedBudget:
     """``num_chunks`` and ``blocks_per_chunk`` of an agent config with ``total_steps``,
-    ``chunk_steps`` and a ``steps_per_block`` property (``chunk_plan``)."""
+    ``chunk_steps`` and a ``steps_per_block`` property (``chunk_plan``), and its warm-up and
+    update counts (with ``learning_starts`` and ``gradient_steps``)."""
 
     @property
     def num_chunks(self) -> int:
@@ -39,6 +40,17 @@ class ChunkedBudget:
     @property
     def blocks_per_chunk(self) -> int:
         return chunk_plan(self.total_steps, self.chunk_steps, self.steps_per_block)[1]
+
+    @property
+    def learn_after_blocks(self) -> int:
+        """Blocks of warm-up (``learning_starts`` env steps) before the first gradient step."""
+        return math.ceil(self.learning_starts / self.steps_per_block)
+
+    @property
+    def gradient_updates(self) -> int:
+        """Gradient steps of the whole run (of the main learner, ``gradient_steps`` a block)."""
+        blocks = self.num_chunks * self.blocks_per_chunk
+        return max(0, blocks - self.learn_after_blocks) * self.gradient_steps
 
 
 def _coerce(name: str, typ: Any, value: Any) -> Any:
