@@ -27,6 +27,20 @@ Observations are scaled to ``[-1, 1]`` with the observation space's bounds
 [0, 0.05] m/s beside a bearing in [-pi, pi], and raw inputs that far apart in scale slow
 the first layer's learning. The authors fed raw observations; this is rovernav's choice.
 
+Mirror symmetry (``mirror=True``, off by default; on in ``rovernav reproduce
+position-control``). The Khepera task is the same task mirrored left to right
+(``PositionEnv.mirror``), and with the option the actor is equivariant and the critic
+invariant under that reflection (``agents/common/mirror.py``), so a target dead ahead
+with nothing sensed on one side only gets ``w = 0`` exactly. Why: the plain actor learns a
+steady bearing offset. Measured on ``results/pc15``'s free-arena DDPG (the study's
+settings, 10 seeds): on the straight-ahead test target every seed drives at full speed,
+yet the runs take 18.15-19.80 s (IPC: 18.05 s) because seven seeds hold the target 25-30
+degrees off the heading all the way and drive a curve; a bearing error changes the
+per-step reward by a hair (the same small action gap as DQN's, see
+``experiments/position_control.py``), so the critic does not correct it. With the option
+(4 seeds, 0-3, the study's settings): free arena 32 of 32 test targets at 19.09 s per
+target against 19.78 s without; obstacle arena 15 of 32 either way, 18.97 s against 20.54 s.
+
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
 script (Fco-Quiroga/gym-kheperaposition, ``Examples/Entrenamiento/DDPG_training.ipynb``,
@@ -70,6 +84,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
+from rovernav.agents.common.mirror import env_mirror, paired
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -113,6 +128,10 @@ class DDPGConfig(ChunkedBudget):
     ``u = clip((1 + m) squash(z), -1, 1)``, the gradient passing straight through the
     clip. 0 is the paper's actor, whose sigmoid reaches v_max only as z -> inf; with m > 0
     the bounds are reached at a finite z (m = 0.25: sigmoid 0.9, z = 2.2)."""
+    mirror: bool = False
+    """Make the actor equivariant and the critic invariant under the env's reflection
+    (``Env.mirror``; ``agents/common/mirror.py``): each is averaged over the observation
+    and its mirror image. Needs an env with one (the Khepera envs)."""
     normalize_obs: bool = True
     """Scale observations to [-1, 1] with the observation space's (finite) bounds."""
     noise: Literal["ou", "gaussian"] = "ou"
@@ -286,6 +305,7 @@ class DDPG:
             )
         self.squash = tuple(squash)
         self.act_low = jnp.asarray(low, jnp.float32)
+        self.mirror = env_mirror(env, env_params, space) if config.mirror else None
         self.act_high = jnp.asarray(high, jnp.float32)
 
         obs_space = env.observation_space(env_params)
@@ -320,7 +340,23 @@ class DDPG:
         return a.reshape(*u.shape[:-1], *self.act_shape)
 
     def actor_u(self, params, obs: jax.Array) -> jax.Array:
-        return self.actor.apply(params, self.net_input(obs))
+        """The actor's action in [-1, 1] (with ``mirror``: averaged with its image's)."""
+        x = self.net_input(obs)
+        if self.mirror is None:
+            return self.actor.apply(params, x)
+        mx = self.net_input(self.mirror.obs(obs))
+        u, um = paired(lambda z: self.actor.apply(params, z), (x, mx))
+        return 0.5 * (u + self.mirror.action(um))
+
+    def q_value(self, params, obs: jax.Array, u: jax.Array) -> jax.Array:
+        """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``)."""
+        x = self.net_input(obs)
+        if self.mirror is None:
+            return self.critic.apply(params, x, u)
+        mx = self.net_input(self.mirror.obs(obs))
+        pair = ((x, mx), (u, self.mirror.action(u)))
+        q, qm = paired(lambda z, a: self.critic.apply(params, z, a), *pair)
+        return 0.5 * (q + qm)
 
     def greedy_action(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in env units, no noise."""
@@ -401,17 +437,16 @@ class DDPG:
 
     # -- learning -----------------------------------------------------------------
     def critic_loss(self, critic, target_actor, target_critic, batch) -> jax.Array:
-        x, nx = self.net_input(batch["obs"]), self.net_input(batch["next_obs"])
-        nu = self.actor.apply(target_actor, nx)
-        q_next = self.critic.apply(target_critic, nx, nu)
+        nobs = batch["next_obs"]
+        q_next = self.q_value(target_critic, nobs, self.actor_u(target_actor, nobs))
         live = 1.0 - batch["terminated"].astype(jnp.float32)
         y = jax.lax.stop_gradient(batch["reward"] + self.gamma * live * q_next)
-        q = self.critic.apply(critic, x, batch["u"])
+        q = self.q_value(critic, batch["obs"], batch["u"])
         return jnp.mean((q - y) ** 2)
 
     def actor_loss(self, actor, critic, batch) -> jax.Array:
-        x = self.net_input(batch["obs"])
-        return -jnp.mean(self.critic.apply(critic, x, self.actor.apply(actor, x)))
+        obs = batch["obs"]
+        return -jnp.mean(self.q_value(critic, obs, self.actor_u(actor, obs)))
 
     @staticmethod
     def learner(ts) -> tuple:

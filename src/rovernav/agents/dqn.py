@@ -36,6 +36,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
+from rovernav.agents.common.mirror import env_mirror, paired
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -82,6 +83,10 @@ class DQNConfig(ChunkedBudget):
     mixed precision (float32 parameters, optimizer and Q-value head)."""
     max_grad_norm: float = 10.0
     """Global gradient-norm clip."""
+    mirror: bool = False
+    """Make the Q-network symmetric under the env's reflection (``Env.mirror``;
+    ``agents/common/mirror.py``): ``Q(s, .)`` averaged with the mirror image's Q-values,
+    mirrored actions swapped. Needs an env with one (the Khepera envs)."""
     her_k: int = 4
     """HER relabelled samples per real one (paper's 4:1); only for variant 'her'."""
     shaping_scale: float = 1.0
@@ -168,6 +173,11 @@ class DQN:
                 f"{type(space).__name__} (use an id without 'Continuous', or ddpg)"
             )
         self.n_actions = space.n
+        self.mirror = None
+        if config.mirror:
+            self.mirror = env_mirror(env, env_params)
+            if self.goal_env:  # a Mirror permutes a flat observation vector
+                raise ConfigError("mirror=true needs an env with flat (Box) observations")
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
@@ -186,7 +196,11 @@ class DQN:
         return jnp.asarray(obs, jnp.float32)
 
     def q_values(self, params, obs):
-        return self.net.apply(params, self.net_input(obs))
+        if self.mirror is None:
+            return self.net.apply(params, self.net_input(obs))
+        x, mx = self.net_input(obs), self.net_input(self.mirror.obs(obs))
+        q, qm = paired(lambda z: self.net.apply(params, z), (x, mx))
+        return 0.5 * (q + self.mirror.q_row(qm))
 
     def greedy_action(self, params, obs):
         return jnp.argmax(self.q_values(params, obs), axis=-1).astype(jnp.int32)

@@ -100,6 +100,46 @@ def to_gym_space(space: Space):
     raise TypeError(f"cannot convert space {space!r} to a Gymnasium space")
 
 
+@dataclass(frozen=True)
+class Mirror:
+    """A reflection that maps the env's dynamics onto themselves, as signed permutations.
+
+    The mirrored observation is ``obs_sign * obs[..., obs_perm]``; a ``Box`` action (env
+    units) is mirrored as ``act_sign * a[..., act_perm]`` and a ``Discrete`` one as
+    ``act_perm[a]`` (so a row of Q-values is mirrored by ``q[..., act_perm]``). A reflection
+    is its own inverse: ``check`` refuses maps that are not.
+    """
+
+    obs_perm: tuple[int, ...]
+    obs_sign: tuple[float, ...]
+    act_perm: tuple[int, ...]
+    act_sign: tuple[float, ...] = ()
+
+    def check(self) -> None:
+        for perm, sign, what in (
+            (self.obs_perm, self.obs_sign, "observation"),
+            (self.act_perm, self.act_sign or (1.0,) * len(self.act_perm), "action"),
+        ):
+            n = len(perm)
+            if sorted(perm) != list(range(n)) or len(sign) != n:
+                raise ValueError(f"mirror: the {what} map is not a signed permutation")
+            if any(perm[perm[i]] != i or sign[i] * sign[perm[i]] != 1.0 for i in range(n)):
+                raise ValueError(f"mirror: the {what} map is not its own inverse")
+
+    def obs(self, x: jax.Array) -> jax.Array:
+        x = jnp.asarray(x)
+        return jnp.asarray(self.obs_sign, x.dtype) * x[..., jnp.asarray(self.obs_perm)]
+
+    def action(self, a: jax.Array) -> jax.Array:
+        """A ``Box`` action (or any vector in its coordinates) mirrored."""
+        a = jnp.asarray(a)
+        return jnp.asarray(self.act_sign, a.dtype) * a[..., jnp.asarray(self.act_perm)]
+
+    def q_row(self, q: jax.Array) -> jax.Array:
+        """Q-values of the ``Discrete`` actions, reindexed to the mirrored actions."""
+        return q[..., jnp.asarray(self.act_perm)]
+
+
 class Env(ABC, Generic[TState, TParams]):
     """Base class of every rovernav world (the gymnax 1.0 shape).
 
@@ -146,6 +186,13 @@ class Env(ABC, Generic[TState, TParams]):
     @abstractmethod
     def render(self, state: TState, params: TParams) -> np.ndarray:
         """An ``(H, W, 3)`` uint8 picture of one (unbatched) state."""
+
+    def mirror(self, params: TParams) -> Mirror | None:
+        """The reflection the env is symmetric under (``Mirror``), or None (the default).
+
+        Agents with ``mirror=True`` build it into their networks (``agents/common/mirror.py``).
+        """
+        return None
 
 
 def coerce_overrides(

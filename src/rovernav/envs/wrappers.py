@@ -55,6 +55,9 @@ class Wrapper(Env):
     def render(self, state, params):
         return self.env.render(state, params)
 
+    def mirror(self, params):
+        return self.env.mirror(params)
+
 
 def _where_tree(cond, a, b):
     return jax.tree.map(lambda x, y: jnp.where(cond, x, y), a, b)
@@ -168,6 +171,9 @@ class FlattenGoal(Wrapper):
         spaces = self.env.observation_space(params).spaces
         n = spaces["observation"].shape[0] + spaces["desired_goal"].shape[0]
         return Box(-1.0, 1.0, (n,), jnp.float32)
+
+    def mirror(self, params):
+        return None  # the inner env's map is for its dict observations
 
 
 class ActionRepeat(Wrapper):

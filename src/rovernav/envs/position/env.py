@@ -106,7 +106,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from rovernav.envs.core import Box, Discrete, Env, coerce_overrides
+from rovernav.envs.core import Box, Discrete, Env, Mirror, coerce_overrides
 from rovernav.envs.position.layout import (
     DEFAULT_LAYOUT,
     Layout,
@@ -316,6 +316,23 @@ class PositionEnv(Env[PositionState, PositionParams]):
 
     def max_episode_steps(self, params: PositionParams) -> int:
         return int(params.max_steps)
+
+    def mirror(self, params: PositionParams) -> Mirror:
+        """Reflection through the robot's heading axis (left <-> right).
+
+        The world mirrored about the line the robot faces along is the same task: the
+        target's bearing ``Oc`` and the turn rate ``w`` change sign, ``d`` and ``v`` stay,
+        and the IR ring swaps its sensors at +-135, +-90 and +-45 degrees (indices 0 <-> 6,
+        1 <-> 5, 2 <-> 4; front and back stay). Discrete actions 0 and 2 (turn right / left)
+        swap. (The obstacle layout itself is not symmetric; what is, is the map from what
+        the robot senses to what its actions do.)
+        """
+        ir = (6, 5, 4, 3, 2, 1, 0, 7)
+        obs_perm = (0, 1, 2, 3, *(4 + i for i in ir))
+        obs_sign = (1.0, -1.0, 1.0, -1.0) + (1.0,) * 8
+        if self.continuous:
+            return Mirror(obs_perm, obs_sign, (0, 1), (1.0, -1.0))
+        return Mirror(obs_perm, obs_sign, (2, 1, 0))
 
     # -- dynamics ---------------------------------------------------------------------
     def command(self, action: Any, params: PositionParams) -> tuple[jax.Array, jax.Array]:

@@ -1,0 +1,52 @@
+"""Networks made symmetric under an env's reflection (``Env.mirror``), for ``mirror=True``.
+
+Each network is averaged over the observation ``s`` and its mirror image ``M s``:
+
+* DQN: ``Q(s, .) = (q(s, .) + P q(M s, .)) / 2``, ``P`` swapping the mirrored actions;
+* DDPG's actor, equivariant: ``mu(s) = (f(s) + A f(M s)) / 2``, ``A`` the action's map;
+* DDPG's critic, invariant: ``Q(s, u) = (q(s, u) + q(M s, A u)) / 2``.
+
+So the learned functions respect the symmetry exactly, by construction rather than by
+augmenting the replay (Ravindran and Barto 2001's MDP homomorphisms; van der Pol et al.
+2020 build it into the layers instead, which costs nothing at run time but needs a layer
+per symmetry). The price is one more pass of each network, made as one batched call on
+the stacked pair. Why the Khepera agents want it: see ``agents/ddpg.py``'s module doc.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rovernav.agents.common.config import ConfigError
+from rovernav.envs.core import Box, Mirror
+
+
+def env_mirror(env, env_params, space=None) -> Mirror:
+    """The env's reflection, checked; ``space`` (a ``Box`` action space) must map onto
+    itself, so that the map commutes with scaling actions to [-1, 1]."""
+    m = env.mirror(env_params)
+    if m is None:
+        raise ConfigError(f"mirror=true needs an env with a reflection; {env.name!r} has none")
+    try:
+        m.check()
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    if isinstance(space, Box):
+        lo = np.broadcast_to(np.asarray(space.low, np.float64), space.shape).reshape(-1)
+        hi = np.broadcast_to(np.asarray(space.high, np.float64), space.shape).reshape(-1)
+        perm, sign = np.asarray(m.act_perm), np.asarray(m.act_sign, np.float64)
+        a, b = sign * lo[perm], sign * hi[perm]
+        if not (np.allclose(np.minimum(a, b), lo) and np.allclose(np.maximum(a, b), hi)):
+            raise ConfigError(f"mirror: {env.name!r}'s action box does not map onto itself")
+    return m
+
+
+def paired(apply: Callable[..., jax.Array], *pairs: tuple[jax.Array, jax.Array]):
+    """``apply`` on the first and on the second members of ``pairs`` in one call (the
+    pair stacked on a new leading axis); returns the two outputs."""
+    out = apply(*(jnp.stack([a, b]) for a, b in pairs))
+    return out[0], out[1]
