@@ -152,7 +152,7 @@ BAD = [
     (["train", ENV, "dqn", "--steps", "-5"], "--steps"),
     (["train", ENV, "dqn", "--set", "learning_rat=0.1"], "unknown config key 'learning_rat'"),
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
-    (["train", ENV, "dqn", "--set", "mirror=true"], "needs an env with a reflection"),
+    (["train", ENV, "dqn", "--set", "mirror=true"], "needs a mirror-symmetric env"),
     (["train", "rovernav/KheperaPositionContinuous-v0", "dqn-khepera"], "discrete action space"),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),

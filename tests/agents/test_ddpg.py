@@ -174,9 +174,10 @@ LEARNING_TASK = dict(
 )
 
 
-def test_ddpg_learns_to_reach_targets_without_obstacles():
+@pytest.mark.parametrize("mirror", [False, True])
+def test_ddpg_learns_to_reach_targets_without_obstacles(mirror):
     params = ENV.make_params(**LEARNING_TASK_ENV)
-    cfg = DDPGConfig(**LEARNING_TASK)
+    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror)
     agent = make_train(cfg, ENV, params)
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
@@ -196,7 +197,8 @@ def test_ddpg_learns_to_reach_targets_without_obstacles():
         assert learned["mean_steps"] < 0.8 * params.max_steps, (s, learned)
 
 
-def test_resume_is_exact(tmp_path):
+@pytest.mark.parametrize("mirror", [False, True])
+def test_resume_is_exact(tmp_path, mirror):
     rc = dict(
         env_id="rovernav/KheperaPositionContinuous-v0",
         agent="ddpg",
@@ -211,6 +213,7 @@ def test_resume_is_exact(tmp_path):
             "buffer_size": 2_000,
             "batch_size": 32,
             "gradient_steps": 2,
+            "mirror": mirror,
         },
         eval_episodes=4,
     )

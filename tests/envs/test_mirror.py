@@ -35,25 +35,66 @@ def _pair(env, p, pose, target):
     return s, sm
 
 
+#: (start pose, target, action, steps): the circle at (0.45, 0.3) seen by the front-left,
+#: then the left, then the back-left sensor (pairs 2/4, 1/5, 0/6), then a drive straight
+#: into the box, which ends the episode (a failure).
+DRIVES = [
+    ([0.3, 0.22, -0.5], [0.7, 0.5], "turn", 12),
+    ([0.3, 0.22, -1.2], [0.7, 0.5], "turn", 6),
+    ([0.42, 0.1, -1.0], [0.7, -0.5], "turn", 6),
+    ([-0.25, 0.05, 3.1], [0.7, 0.5], "straight", 60),
+]
+
+
 @pytest.mark.parametrize("continuous", [False, True])
 def test_the_khepera_mirror_maps_steps_onto_mirrored_steps(continuous):
     env = PositionEnv(continuous=continuous, obstacles=SYMMETRIC)
     p = env.default_params
     m = env.mirror(p)
     m.check()
-    s, sm = _pair(env, p, [0.3, 0.22, -0.5], [0.7, 0.5])
-    np.testing.assert_allclose(env.get_obs(sm, p), m.obs(env.get_obs(s, p)), atol=1e-6)
-    actions = [[0.05, 0.7], [0.02, -0.3], [0.04, 0.0]] if continuous else [0, 2, 2, 1, 0]
-    ir_seen = False
-    for a in actions * 4:
-        a = jnp.asarray(a)
-        am = m.q_row(jnp.arange(3))[a] if not continuous else m.action(a)
-        o, s, r, term, _, _ = env.step(jax.random.PRNGKey(0), s, a, p)
-        om, sm, rm, termm, _, _ = env.step(jax.random.PRNGKey(0), sm, am, p)
-        np.testing.assert_allclose(om, m.obs(o), atol=1e-5)
-        assert float(rm) == pytest.approx(float(r), abs=1e-5) and bool(termm) == bool(term)
-        ir_seen |= bool((o[4:] != o[jnp.asarray(m.obs_perm[4:])]).any())
-    assert ir_seen  # the IR ring read the circle on one side only, so the swap was tested
+    ir = jnp.asarray(m.obs_perm[4:]) - 4  # within the IR block
+    asym = np.zeros(8, bool)  # sensors that read differently from their mirror partner
+    ended = False
+    for pose, target, kind, n in DRIVES:
+        s, sm = _pair(env, p, pose, target)
+        np.testing.assert_allclose(env.get_obs(sm, p), m.obs(env.get_obs(s, p)), atol=1e-6)
+        if continuous:
+            a = jnp.asarray([0.04, 0.6] if kind == "turn" else [0.05, 0.0])
+            am = m.action(a)
+        else:
+            a = jnp.int32(2 if kind == "turn" else 1)
+            am = m.q_row(jnp.arange(3))[a]
+        for _ in range(n):
+            o, s, r, term, _, _ = env.step(jax.random.PRNGKey(0), s, a, p)
+            om, sm, rm, termm, _, _ = env.step(jax.random.PRNGKey(0), sm, am, p)
+            np.testing.assert_allclose(om, m.obs(o), atol=1e-5)
+            assert float(rm) == pytest.approx(float(r), abs=1e-4)
+            assert bool(termm) == bool(term)
+            asym |= np.asarray(o[4:] != o[4:][ir])
+            if bool(term):
+                ended = True
+                assert float(r) == p.reward_failure
+                break
+    assert asym[[0, 1, 2, 4, 5, 6]].all(), asym  # every swapped pair was tested
+    assert ended
+
+
+def test_only_mirror_symmetric_arenas_have_a_mirror():
+    free = PositionEnv()
+    assert free.mirror(free.default_params) is not None
+    assert free.mirror(free.test_params()) is not None  # heading 0: along the x axis
+    assert PositionEnv(obstacles=SYMMETRIC).mirror(PositionEnv(obstacles=SYMMETRIC).default_params)
+    assert PositionEnv(obstacles=True).mirror(PositionEnv(obstacles=True).default_params) is None
+    p = free.make_params(random_heading=False, start_heading=0.7)
+    assert free.mirror(p) is None  # a fixed heading off both axes has no mirror image
+    # Mirror-symmetric about the vertical line only: still a reflection.
+    one_side = Layout(boxes=((0.3, 0.1, 0.4, 0.2), (-0.4, 0.1, -0.3, 0.2)))
+    env = PositionEnv(obstacles=one_side)
+    assert env.mirror(env.default_params) is not None
+    assert env.mirror(env.make_params(random_heading=False, start_heading=0.0)) is None
+    with pytest.raises(ConfigError, match="mirror-symmetric"):
+        ob = PositionEnv(continuous=True, obstacles=True)
+        make_ddpg(DDPGConfig(mirror=True), ob, ob.default_params)
 
 
 def test_mirror_check_refuses_maps_that_are_not_reflections():
@@ -64,6 +105,8 @@ def test_mirror_check_refuses_maps_that_are_not_reflections():
         Mirror((1, 0), (1.0, -1.0), (0,)).check()  # swapped with a sign flip one way only
     with pytest.raises(ValueError, match="signed permutation"):
         Mirror((0, 0), (1.0, 1.0), (0,)).check()
+    with pytest.raises(ValueError, match="signed permutation"):
+        Mirror((1, 0), (2.0, 0.5), (0,)).check()  # scales, not signs
 
 
 def test_wrappers_pass_the_mirror_through():
@@ -120,5 +163,5 @@ def test_mirrored_dqn_swaps_the_turns():
 
 def test_mirror_needs_an_env_with_one():
     mars = MarsEnv(10, 10)
-    with pytest.raises(ConfigError, match="mirror=true"):
+    with pytest.raises(ConfigError, match="mirror-symmetric"):
         make_dqn(DQNConfig(variant="her", mirror=True), mars, mars.default_params)

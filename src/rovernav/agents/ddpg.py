@@ -28,8 +28,8 @@ Observations are scaled to ``[-1, 1]`` with the observation space's bounds
 the first layer's learning. The authors fed raw observations; this is rovernav's choice.
 
 Mirror symmetry (``mirror=True``, off by default; on in ``rovernav reproduce
-position-control``). The Khepera task is the same task mirrored left to right
-(``PositionEnv.mirror``), and with the option the actor is equivariant and the critic
+position-control``'s free arena). The free Khepera task is the same task mirrored left to
+right (``PositionEnv.mirror``), and with the option the actor is equivariant and the critic
 invariant under that reflection (``agents/common/mirror.py``), so a target dead ahead
 with nothing sensed on one side only gets ``w = 0`` exactly. Why: the plain actor learns a
 steady bearing offset. Measured on ``results/pc15``'s free-arena DDPG (the study's
@@ -39,7 +39,11 @@ degrees off the heading all the way and drive a curve; a bearing error changes t
 per-step reward by a hair (the same small action gap as DQN's, see
 ``experiments/position_control.py``), so the critic does not correct it. With the option
 (4 seeds, 0-3, the study's settings): free arena 32 of 32 test targets at 19.09 s per
-target against 19.78 s without; obstacle arena 15 of 32 either way, 18.97 s against 20.54 s.
+target against 19.78 s without. The obstacle arena (``DEFAULT_LAYOUT``) is not
+mirror-symmetric and refuses the option: with two of its obstacles centred on test-target
+lines through the start, a mirror-symmetric actor facing one sees a mirror-symmetric
+observation and must drive straight at it (measured before that refusal, 4 seeds: 15 of
+32 targets reached either way, mostly stopped in front of an obstacle).
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
@@ -131,7 +135,8 @@ class DDPGConfig(ChunkedBudget):
     mirror: bool = False
     """Make the actor equivariant and the critic invariant under the env's reflection
     (``Env.mirror``; ``agents/common/mirror.py``): each is averaged over the observation
-    and its mirror image. Needs an env with one (the Khepera envs)."""
+    and its mirror image. Needs a mirror-symmetric env (the Khepera envs without
+    obstacles or with a symmetric layout)."""
     normalize_obs: bool = True
     """Scale observations to [-1, 1] with the observation space's (finite) bounds."""
     noise: Literal["ou", "gaussian"] = "ou"

@@ -86,7 +86,8 @@ class DQNConfig(ChunkedBudget):
     mirror: bool = False
     """Make the Q-network symmetric under the env's reflection (``Env.mirror``;
     ``agents/common/mirror.py``): ``Q(s, .)`` averaged with the mirror image's Q-values,
-    mirrored actions swapped. Needs an env with one (the Khepera envs)."""
+    mirrored actions swapped. Needs a mirror-symmetric env (the Khepera envs without
+    obstacles or with a symmetric layout)."""
     her_k: int = 4
     """HER relabelled samples per real one (paper's 4:1); only for variant 'her'."""
     shaping_scale: float = 1.0

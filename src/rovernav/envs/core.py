@@ -121,7 +121,7 @@ class Mirror:
             (self.act_perm, self.act_sign or (1.0,) * len(self.act_perm), "action"),
         ):
             n = len(perm)
-            if sorted(perm) != list(range(n)) or len(sign) != n:
+            if sorted(perm) != list(range(n)) or len(sign) != n or {*sign} - {1.0, -1.0}:
                 raise ValueError(f"mirror: the {what} map is not a signed permutation")
             if any(perm[perm[i]] != i or sign[i] * sign[perm[i]] != 1.0 for i in range(n)):
                 raise ValueError(f"mirror: the {what} map is not its own inverse")

@@ -90,16 +90,20 @@ and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18
 every period with batch 128 instead of 32, 32 of 32 free at 19.87 s and 17 of 32 with
 obstacles. The study's DQN with twice the budget (800,000 env steps, 4 seeds): 24 of 32
 obstacle-arena targets against 22 of 32 for the same seeds at 400,000 (results/pc15).
-DDPG's actor and critic are mirror-symmetric (``mirror = True``, ``agents/ddpg.py``): the
-plain actor drove its free-arena test runs with the target held 25-30 degrees off the
-heading (results/pc15: seven of 10 seeds, straight-ahead target 18.15-19.80 s against
-IPC's 18.05 s). Measured, 4 seeds (0-3), this study's other settings, test targets: free
-arena 32 of 32 at 19.09 s per target with it against 32 of 32 at 19.78 s without;
-obstacle arena 15 of 32 either way, 18.97 s against 20.54 s (the misses mostly time-outs,
-the robot stopped in front of an obstacle: 14 of 17 with it). DQN stays plain: the same
-option there (held 8) gave free 32 of 32 at 19.52 s against 19.48 s without, and with
-obstacles 17 of 32 against 22 of 32 (its misses there all collisions; a mirror-symmetric
-Q-network cannot prefer one side when the obstacle is dead ahead).
+In the free arena DDPG's actor and critic are mirror-symmetric (``ARENA_SETTINGS``,
+``mirror = True``, ``agents/ddpg.py``): the plain actor drove its free-arena test runs with
+the target held 25-30 degrees off the heading (results/pc15: seven of 10 seeds,
+straight-ahead target 18.15-19.80 s against IPC's 18.05 s). Measured, 4 seeds (0-3), this
+study's other settings, test targets: free arena 32 of 32 at 19.09 s per target with it
+against 32 of 32 at 19.78 s without. The obstacle arena is not mirror-symmetric
+(``PositionEnv.mirror`` is None there and the agents refuse the option). Measured before
+that refusal, with obstacles: DDPG 15 of 32 either way (18.97 s against 20.54 s; the
+misses mostly time-outs in front of an obstacle, 14 of 17 with it), and DQN (held 8) 17
+of 32 against 22 of 32 (all its misses collisions): two obstacles sit centred on
+test-target lines through the start, and facing one a mirror-symmetric policy sees a
+mirror-symmetric observation, so DDPG's must drive straight and DQN's scores both turns
+alike (its ``argmax`` then always turns right). In the free arena the same option for DQN
+gave 32 of 32 at 19.52 s against 19.48 s without, so DQN stays plain.
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per vector step: per 16 env
 steps for DDPG, 128 for the held DQN): the same code path in a few minutes, far too short
@@ -182,9 +186,11 @@ FULL: dict[str, dict[str, Any]] = {
         "actor_lr": 1e-4,
         "critic_lr": 1e-3,
         "action_margin": 0.25,
-        "mirror": True,
     },
 }
+#: Settings of one arena only: DDPG's mirror-symmetric networks in the free arena (the
+#: obstacle arena is not mirror-symmetric, and ``PositionEnv.mirror`` says so).
+ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {("ddpg", "free"): {"mirror": True}}
 QUICK_COMMON = {
     "total_steps": 16_000,
     "chunk_steps": 8_000,
@@ -286,7 +292,7 @@ def cells(seeds: int, quick: bool) -> list[Cell]:
             env_id=env_id(method, arena),
             agent=agent,
             seeds=seeds,
-            agent_config=dict(budget[method]),
+            agent_config={**budget[method], **ARENA_SETTINGS.get((method, arena), {})},
             eval_episodes=TRAIN_EVAL[quick],
         )
         for method, agent in LEARNED.items()
@@ -1027,6 +1033,12 @@ def budget_line(quick: bool) -> str:
     ddpg_base = get_agent(LEARNED["ddpg"]).base_config
     dqn_cfg = dataclasses.replace(base, **dqn)
     ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
+    on = [
+        f"{LABEL[m]} in the {'free' if a == 'free' else 'obstacle'} arena"
+        for (m, a), extra in ARENA_SETTINGS.items()
+        if extra.get("mirror")
+    ]
+    mirrored = ", ".join(on) or "none"
 
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
@@ -1036,8 +1048,7 @@ def budget_line(quick: bool) -> str:
         "networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
-        f"{ddpg.get('action_margin', 0.0):g}, DDPG's networks mirror-symmetric: "
-        f"{'yes' if ddpg_cfg.mirror else 'no'}, DQN's: {'yes' if dqn_cfg.mirror else 'no'} "
+        f"{ddpg.get('action_margin', 0.0):g}, mirror-symmetric networks: {mirrored} "
         "(the authors': 512 wide, batch 32, 800,000 steps and updates, every period, no "
         "margin, plain networks; why the study differs: "
         "experiments/position_control.py)."

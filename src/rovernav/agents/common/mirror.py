@@ -30,12 +30,17 @@ def env_mirror(env, env_params, space=None) -> Mirror:
     itself, so that the map commutes with scaling actions to [-1, 1]."""
     m = env.mirror(env_params)
     if m is None:
-        raise ConfigError(f"mirror=true needs an env with a reflection; {env.name!r} has none")
+        raise ConfigError(
+            f"mirror=true needs a mirror-symmetric env; {env.name!r} with these parameters "
+            "is not (an asymmetric obstacle layout, or an env without a reflection)"
+        )
     try:
         m.check()
     except ValueError as e:
         raise ConfigError(str(e)) from None
     if isinstance(space, Box):
+        if len(m.act_sign) != len(m.act_perm):
+            raise ConfigError(f"mirror: {env.name!r}'s reflection gives no action signs")
         lo = np.broadcast_to(np.asarray(space.low, np.float64), space.shape).reshape(-1)
         hi = np.broadcast_to(np.asarray(space.high, np.float64), space.shape).reshape(-1)
         perm, sign = np.asarray(m.act_perm), np.asarray(m.act_sign, np.float64)

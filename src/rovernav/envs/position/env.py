@@ -114,6 +114,7 @@ from rovernav.envs.position.layout import (
     PositionConfigError,
     check_scene,
     layout_scene,
+    mirror_axes,
 )
 from rovernav.envs.sim.geometry import Scene, disc_collides
 from rovernav.envs.sim.kinematics import DiffDriveParams, step_diff_drive, wrap_angle
@@ -317,16 +318,30 @@ class PositionEnv(Env[PositionState, PositionParams]):
     def max_episode_steps(self, params: PositionParams) -> int:
         return int(params.max_steps)
 
-    def mirror(self, params: PositionParams) -> Mirror:
-        """Reflection through the robot's heading axis (left <-> right).
+    def mirror(self, params: PositionParams) -> Mirror | None:
+        """The left-right reflection, where the arena has one; else None.
 
-        The world mirrored about the line the robot faces along is the same task: the
-        target's bearing ``Oc`` and the turn rate ``w`` change sign, ``d`` and ``v`` stay,
-        and the IR ring swaps its sensors at +-135, +-90 and +-45 degrees (indices 0 <-> 6,
-        1 <-> 5, 2 <-> 4; front and back stay). Discrete actions 0 and 2 (turn right / left)
-        swap. (The obstacle layout itself is not symmetric; what is, is the map from what
-        the robot senses to what its actions do.)
+        When the scene (walls and obstacles) is its own mirror image about a line through
+        the start (``layout.mirror_axes``) and the start heading is random or along that
+        line, reflecting the world about it maps the training task onto itself (the test
+        protocol's fixed targets aside), and what the robot senses maps as: the target's
+        bearing ``Oc`` and the previous turn rate ``w`` change sign, ``d`` and ``v``
+        stay, and the IR ring swaps its sensors at +-135, +-90 and +-45 degrees (indices
+        0 <-> 6, 1 <-> 5, 2 <-> 4; front and back stay). Discrete actions 0 and 2 (turn
+        right / left) swap, a continuous ``w`` changes sign. The free arena has it;
+        ``DEFAULT_LAYOUT`` does not (an obstacle dead ahead would force a mirror-symmetric
+        policy to drive straight at it).
         """
+        start = (float(params.start_x), float(params.start_y))
+        h = float(params.start_heading)
+        fixed = not bool(params.random_heading)
+        axes = [
+            a
+            for a in mirror_axes(params.scene, start)
+            if not fixed or abs(math.sin(h) if a == "x" else math.cos(h)) < 1e-6
+        ]
+        if not axes:
+            return None
         ir = (6, 5, 4, 3, 2, 1, 0, 7)
         obs_perm = (0, 1, 2, 3, *(4 + i for i in ir))
         obs_sign = (1.0, -1.0, 1.0, -1.0) + (1.0,) * 8

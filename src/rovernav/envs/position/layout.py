@@ -83,6 +83,52 @@ def layout_scene(layout: Layout | None, wall_half: float | None) -> Scene:
     )
 
 
+def _rows(a, mask) -> np.ndarray:
+    return np.asarray(a, np.float64)[np.asarray(mask, bool)]
+
+
+def _same_rows(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> bool:
+    """The same multiset of rows, to ``tol``."""
+    if a.shape != b.shape:
+        return False
+    key = lambda m: m[np.lexsort(np.round(m / tol).T[::-1])] if len(m) else m  # noqa: E731
+    return bool(np.allclose(key(a), key(b), atol=10 * tol))
+
+
+def _segment_rows(seg: np.ndarray) -> np.ndarray:
+    """Segments with their two ends in a fixed order (a segment has no direction)."""
+    p, q = seg[:, :2], seg[:, 2:]
+    swap = (p[:, 0] > q[:, 0]) | ((p[:, 0] == q[:, 0]) & (p[:, 1] > q[:, 1]))
+    return np.where(swap[:, None], np.concatenate([q, p], 1), seg)
+
+
+def mirror_axes(scene: Scene, centre: tuple[float, float]) -> tuple[str, ...]:
+    """The lines through ``centre`` the scene is its own mirror image about: ``"x"`` the
+    horizontal one (y -> 2 cy - y), ``"y"`` the vertical one (x -> 2 cx - x). Walls,
+    circles, boxes and segments all count."""
+    seg = _rows(scene.segments, scene.segment_mask)
+    cir = _rows(scene.circles, scene.circle_mask)
+    box = _rows(scene.boxes, scene.box_mask)
+    axes = []
+    for axis, c in (("x", float(centre[1])), ("y", float(centre[0]))):
+        k = 1 if axis == "x" else 0  # the coordinate that flips
+
+        def flip(a, cols, c=c):
+            a = a.copy()
+            a[:, cols] = 2.0 * c - a[:, cols]
+            return a
+
+        fbox = flip(box, [k, k + 2])
+        fbox[:, [k, k + 2]] = fbox[:, [k + 2, k]]  # min and max trade places
+        if (
+            _same_rows(flip(cir, [k]), cir)
+            and _same_rows(fbox, box)
+            and _same_rows(_segment_rows(flip(seg, [k, k + 2])), _segment_rows(seg))
+        ):
+            axes.append(axis)
+    return tuple(axes)
+
+
 def _describe(scene: Scene, kind: int, i: int, n_walls: int) -> str:
     if kind == 0:
         x0, y0, x1, y1 = (float(v) for v in np.asarray(scene.segments[i]))
