@@ -321,3 +321,32 @@ def test_paired_time_compares_on_the_targets_each_seed_reached():
     # DQN: mean(15, 30) = 22.5; IPC on the same targets: mean(15, (12 + 18 + 6 * 40) / 8).
     ipc = np.mean([15.0, (12 + 18 + 6 * 40) / 8])
     assert f"DQN 22.50 s vs Villela 50.00 s, IPC {ipc:.2f} s" in text
+
+
+def _constant(action):
+    from rovernav.evaluation.policy import Policy
+
+    a = jax.numpy.asarray(action, jax.numpy.float32)
+    return Policy(name="constant", init=lambda key, p: p, act=lambda c, o, s, k: (a * c, c))
+
+
+def test_each_arena_is_driven_by_its_own_policy():
+    # Straight ahead in the free arena, a left turn in place with obstacles: per entry of
+    # the arena axis (and again for the two extra entries of the tour without walls).
+    env, params, scenes = pc.eval_env(True, 1)
+    pp = jax.numpy.ones((2, 1), jax.numpy.float32)  # (arena, P)
+    straight, turn = _constant([0.05, 0.0]), _constant([0.0, 0.5])
+    both = pc.run_by_arena(env, params, scenes, [straight, turn], pp, 2)
+    alone = [pc.run_tests(env, params, scenes, p, pp, 2) for p in (straight, turn)]
+    for key in ("steps", "success", "collision", "xy"):
+        np.testing.assert_array_equal(both[key][0], alone[0][key][0], err_msg=key)
+        np.testing.assert_array_equal(both[key][1], alone[1][key][1], err_msg=key)
+    assert not np.array_equal(alone[0]["xy"][1], alone[1]["xy"][1])  # the policies differ
+    four = jax.tree.map(lambda a: jax.numpy.concatenate([a, a]), scenes)
+    res = pc.run_by_arena(env, params, four, [straight, turn], jax.numpy.ones((4, 1)), 2)
+    np.testing.assert_array_equal(res["xy"][2], alone[0]["xy"][0])
+    np.testing.assert_array_equal(res["xy"][3], alone[1]["xy"][1])
+    # The study gives DDPG mirror-symmetric networks in the free arena only.
+    cfg = {(c.agent, c.table): c.agent_config.get("mirror", False) for c in pc.cells(2, False)}
+    assert cfg[("ddpg", "free")] and not cfg[("ddpg", "obstacles")]
+    assert not cfg[("dqn-khepera", "free")] and not cfg[("dqn-khepera", "obstacles")]

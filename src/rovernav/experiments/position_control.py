@@ -381,6 +381,30 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
+def run_by_arena(env, params, scenes, policies: list[Policy], policy_params, n_runs: int):
+    """``run_tests`` where entry ``i`` of the arena axis is driven by ``policies[i % k]``
+    (``k = len(policies)``: one policy for every arena, or one per arena of ``ARENAS``,
+    repeated for the tour without walls). One compiled program per policy."""
+    k = len(policies)
+    if k == 1:
+        return run_tests(env, params, scenes, policies[0], policy_params, n_runs)
+    n = jax.tree.leaves(scenes)[0].shape[0]
+    out: dict[str, np.ndarray] = {}
+    for j, policy in enumerate(policies):
+        idx = np.arange(j, n, k)
+        part = run_tests(
+            env,
+            params,
+            jax.tree.map(lambda a, idx=idx: a[idx], scenes),
+            policy,
+            jax.tree.map(lambda a, idx=idx: a[idx], policy_params),
+            n_runs,
+        )
+        for key, v in part.items():
+            out.setdefault(key, np.empty((n, *np.shape(v)[1:]), np.asarray(v).dtype))[idx] = v
+    return out
+
+
 def turn_then_straight() -> Policy:
     """Open-loop policy of the discrete action set, params ``(turn, k)``: action ``turn``
     (0 or 2, the full rate either way) for the first ``k`` steps, then 1 (straight)."""
@@ -608,13 +632,16 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
         if source == "classical":
             names = [n for a in ARENAS for n in CLASSICAL[a]]
             env1, _, _ = eval_env(True, 1)
-            policy = switch_policy([make_controller(n, env1, env1.default_params) for n in names])
+            policy = [switch_policy([make_controller(n, env1, env1.default_params) for n in names])]
             which = jnp.asarray([[0, 1], [2, 3]], jnp.int32)  # (arena, controller)
             labels = {a: list(CLASSICAL[a]) for a in ARENAS}
             pparams, continuous = which, True
         else:
             runs = [load_policy(out / "cells" / cell_of(cell_list, source, a).name) for a in ARENAS]
-            policy = runs[0][0].policy()
+            # Each arena's own agent drives it (their settings may differ: ARENA_SETTINGS).
+            policy = [agent.policy() for agent, _ in runs]
+            if all(agent.cfg == runs[0][0].cfg for agent, _ in runs):
+                policy = policy[:1]
             pparams = jax.tree.map(lambda a, b: jnp.stack([a, b]), *(p for _, p in runs))
             n_seeds = jax.tree.leaves(pparams)[0].shape[1]
             labels = {a: [source] * n_seeds for a in ARENAS}
@@ -632,7 +659,7 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
                     lambda a, b: jnp.concatenate([a, b]), scenes, without_walls(scenes)
                 )
                 pp = jax.tree.map(lambda a: jnp.concatenate([a, a]), pparams)
-            res = run_tests(env, params, scenes, policy, pp, n_runs)
+            res = run_by_arena(env, params, scenes, policy, pp, n_runs)
             if task == "three-targets":
                 n_arenas = len(ARENAS)
                 rows += bare_tour_rows({k: v[n_arenas:] for k, v in res.items()}, labels)
