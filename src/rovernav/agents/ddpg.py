@@ -310,8 +310,8 @@ class DDPG:
             )
         self.squash = tuple(squash)
         self.act_low = jnp.asarray(low, jnp.float32)
-        self.mirror = env_mirror(env, env_params, space) if config.mirror else None
         self.act_high = jnp.asarray(high, jnp.float32)
+        self.mirror = env_mirror(env, env_params, space) if config.mirror else None
 
         obs_space = env.observation_space(env_params)
         olo = np.broadcast_to(np.asarray(obs_space.low, np.float64), obs_space.shape).reshape(-1)
