@@ -13,7 +13,7 @@ from rovernav.agents.dqn import make_train as make_dqn
 from rovernav.envs.core import Mirror
 from rovernav.envs.mars import MarsEnv
 from rovernav.envs.position import PositionEnv
-from rovernav.envs.position.layout import Layout
+from rovernav.envs.position.layout import Layout, layout_scene, mirror_axes
 from rovernav.envs.wrappers import ActionRepeat, AutoReset
 
 #: Obstacles symmetric about the x axis (the walls are too), one circle in IR view of the
@@ -82,7 +82,7 @@ def test_the_khepera_mirror_maps_steps_onto_mirrored_steps(continuous):
 def test_only_mirror_symmetric_arenas_have_a_mirror():
     free = PositionEnv()
     assert free.mirror(free.default_params) is not None
-    assert free.mirror(free.test_params()) is not None  # heading 0: along the x axis
+    assert free.mirror(free.test_params()) is None  # its fixed target bearings are not
     assert PositionEnv(obstacles=SYMMETRIC).mirror(PositionEnv(obstacles=SYMMETRIC).default_params)
     assert PositionEnv(obstacles=True).mirror(PositionEnv(obstacles=True).default_params) is None
     p = free.make_params(random_heading=False, start_heading=0.7)
@@ -92,6 +92,10 @@ def test_only_mirror_symmetric_arenas_have_a_mirror():
     env = PositionEnv(obstacles=one_side)
     assert env.mirror(env.default_params) is not None
     assert env.mirror(env.make_params(random_heading=False, start_heading=0.0)) is None
+    # No walls: the failure square about the origin still needs the line through it.
+    open_env = PositionEnv(wall_half=None)
+    assert open_env.mirror(open_env.make_params(start_x=0.05, start_y=0.0)) is not None
+    assert open_env.mirror(open_env.make_params(start_x=0.05, start_y=0.05)) is None
     with pytest.raises(ConfigError, match="mirror-symmetric"):
         ob = PositionEnv(continuous=True, obstacles=True)
         make_ddpg(DDPGConfig(mirror=True), ob, ob.default_params)
@@ -165,3 +169,18 @@ def test_mirror_needs_an_env_with_one():
     mars = MarsEnv(10, 10)
     with pytest.raises(ConfigError, match="mirror-symmetric"):
         make_dqn(DQNConfig(variant="her", mirror=True), mars, mars.default_params)
+
+
+def test_mirror_axes_by_hand():
+    walls = layout_scene(None, 1.2)
+    assert mirror_axes(walls, (0.0, 0.0)) == ("x", "y")
+    assert mirror_axes(walls, (0.1, 0.0)) == ("x",)
+    # A box flipped about y = 0 trades its ymin and ymax: symmetric only when centred.
+    assert mirror_axes(layout_scene(Layout(boxes=((0.2, -0.1, 0.3, 0.1),)), 1.2), (0, 0)) == ("x",)
+    assert mirror_axes(layout_scene(Layout(boxes=((0.2, -0.1, 0.3, 0.3),)), 1.2), (0, 0)) == ()
+    # Segments match with their ends in either order, and within the tolerance.
+    segs = Layout(segments=((0.3, 0.1, 0.3, 0.2), (-0.3, 0.2, -0.3000001, 0.1)))
+    assert mirror_axes(layout_scene(segs, 1.2), (0.0, 0.0)) == ("y",)
+    near = Layout(circles=((0.3000004, 0.5, 0.05), (0.3000006, -0.5, 0.05)))
+    assert mirror_axes(layout_scene(near, 1.2), (0.0, 0.0)) == ("x",)
+    assert mirror_axes(layout_scene(Layout(circles=((0.3, 0.5, 0.05),)), 1.2), (0, 0)) == ()

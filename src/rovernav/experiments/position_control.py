@@ -129,6 +129,7 @@ from rovernav.evaluation.stats import finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
+    cell_wall,
     check_cells,
     check_output,
     ray_session,
@@ -743,8 +744,9 @@ def cell_walls(out: Path, new: dict[str, float]) -> dict[str, float]:
 def training_rows(out: Path, cell_list: list[Cell], measured: dict[str, float]):
     """Greedy success on the training distribution, wall-clock and training curves.
 
-    ``measured``: whole-cell wall-clock by cell name; a cell missing there (say, trained
-    by an older version) reports its summary's training time.
+    ``measured``: whole-cell wall-clock by cell name; a cell missing there (an invocation
+    stopped before it wrote ``cell_walls.json``) reports its own ``cell_wall.json``, or
+    its summary's training time where that is missing too (an older version's cell).
     """
     from rovernav.agents.common.driver import load_curve_counts
     from rovernav.evaluation.curves import seed_outcomes, success_curve
@@ -762,7 +764,7 @@ def training_rows(out: Path, cell_list: list[Cell], measured: dict[str, float]):
                     v = per.get(k)
                     value = float("nan") if v is None else float(v)
                     rows.append({**base, "metric": f"greedy_{k}", "seed": s, "value": value})
-            wall = float(measured.get(c.name, summary["wall_clock_s"]))
+            wall = float(measured.get(c.name, cell_wall(d)))
             rows.append({**base, "metric": "wall_clock_s", "seed": "all", "value": wall})
             walls[c.name] = wall
             panels[arena][LABEL[method]] = [

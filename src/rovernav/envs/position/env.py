@@ -322,9 +322,10 @@ class PositionEnv(Env[PositionState, PositionParams]):
         """The left-right reflection, where the arena has one; else None.
 
         When the scene (walls and obstacles) is its own mirror image about a line through
-        the start (``layout.mirror_axes``) and the start heading is random or along that
-        line, reflecting the world about it maps the training task onto itself (the test
-        protocol's fixed targets aside), and what the robot senses maps as: the target's
+        the start and the origin (``layout.mirror_axes``; the failure square is centred on
+        the origin) and the start heading is random or along that line, reflecting the
+        world about it maps the training task onto itself (test params, whose target
+        bearings are fixed, have no mirror), and what the robot senses maps as: the target's
         bearing ``Oc`` and the previous turn rate ``w`` change sign, ``d`` and ``v``
         stay, and the IR ring swaps its sensors at +-135, +-90 and +-45 degrees (indices
         0 <-> 6, 1 <-> 5, 2 <-> 4; front and back stay). Discrete actions 0 and 2 (turn
@@ -332,13 +333,18 @@ class PositionEnv(Env[PositionState, PositionParams]):
         ``DEFAULT_LAYOUT`` does not (an obstacle dead ahead would force a mirror-symmetric
         policy to drive straight at it).
         """
+        if bool(params.test):
+            return None  # the test protocol's fixed target bearings are not symmetric
         start = (float(params.start_x), float(params.start_y))
         h = float(params.start_heading)
         fixed = not bool(params.random_heading)
+        # The failure square (|x|, |y| <= bound) is centred on the origin: the line of
+        # reflection must pass through it.
+        on_axis = {"x": abs(start[1]) < 1e-9, "y": abs(start[0]) < 1e-9}
         axes = [
             a
             for a in mirror_axes(params.scene, start)
-            if not fixed or abs(math.sin(h) if a == "x" else math.cos(h)) < 1e-6
+            if on_axis[a] and (not fixed or abs(math.sin(h) if a == "x" else math.cos(h)) < 1e-6)
         ]
         if not axes:
             return None

@@ -87,19 +87,19 @@ def _rows(a, mask) -> np.ndarray:
     return np.asarray(a, np.float64)[np.asarray(mask, bool)]
 
 
-def _same_rows(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> bool:
-    """The same multiset of rows, to ``tol``."""
+def _same_rows(a: np.ndarray, b: np.ndarray, tol: float = 1e-6, ends: bool = False) -> bool:
+    """The same multiset of rows, each to ``tol``; ``ends``: rows are segments, equal with
+    their two end points in either order."""
     if a.shape != b.shape:
         return False
-    key = lambda m: m[np.lexsort(np.round(m / tol).T[::-1])] if len(m) else m  # noqa: E731
-    return bool(np.allclose(key(a), key(b), atol=10 * tol))
-
-
-def _segment_rows(seg: np.ndarray) -> np.ndarray:
-    """Segments with their two ends in a fixed order (a segment has no direction)."""
-    p, q = seg[:, :2], seg[:, 2:]
-    swap = (p[:, 0] > q[:, 0]) | ((p[:, 0] == q[:, 0]) & (p[:, 1] > q[:, 1]))
-    return np.where(swap[:, None], np.concatenate([q, p], 1), seg)
+    left = list(range(len(b)))
+    for row in a:
+        alts = [row, np.concatenate([row[2:], row[:2]])] if ends else [row]
+        hit = next((j for j in left if any(np.all(np.abs(b[j] - r) <= tol) for r in alts)), None)
+        if hit is None:
+            return False
+        left.remove(hit)
+    return True
 
 
 def mirror_axes(scene: Scene, centre: tuple[float, float]) -> tuple[str, ...]:
@@ -123,7 +123,7 @@ def mirror_axes(scene: Scene, centre: tuple[float, float]) -> tuple[str, ...]:
         if (
             _same_rows(flip(cir, [k]), cir)
             and _same_rows(fbox, box)
-            and _same_rows(_segment_rows(flip(seg, [k, k + 2])), _segment_rows(seg))
+            and _same_rows(flip(seg, [k, k + 2]), seg, ends=True)
         ):
             axes.append(axis)
     return tuple(axes)
