@@ -64,14 +64,12 @@ def test_future_offsets_wrap_around_the_ring():
     assert off.max() == 1 and off.min() == 0
 
 
-def test_her_relabelled_goal_reward_and_done_by_hand():
-    """A hand-made 1x5 corridor episode (right, right, left, cut after three steps).
-    Nearly every sample is relabelled (her_k huge); each relabelled goal must be the cell
-    achieved after this or a later transition of the episode, the reward 0 exactly when the
-    transition reaches it, and terminated exactly then."""
+def _corridor_episode(her_k):
+    """DQN-HER and its replay holding a hand-made 1x5 corridor episode towards (0, 4):
+    right, right, left, cut after three steps. Returns (agent, buffer, cells achieved)."""
     env = MarsEnv(2, 5)
     p = env.default_params
-    cfg = DQNConfig(variant="her", num_envs=1, buffer_size=64, batch_size=64, her_k=10**6)
+    cfg = DQNConfig(variant="her", num_envs=1, buffer_size=64, batch_size=64, her_k=her_k)
     agent = make_train(cfg, env, p)
     obst = np.zeros((2, 5), bool)
     obst[1] = True
@@ -93,6 +91,14 @@ def test_her_relabelled_goal_reward_and_done_by_hand():
         buf = replay.add(buf, jax.tree.map(lambda x: jnp.asarray(x)[None], tr))
         achieved.append(tuple(int(v) for v in nobs["achieved_goal"]))
         obs = nobs
+    return agent, buf, achieved
+
+
+def test_her_relabelled_goal_reward_and_done_by_hand():
+    """Nearly every sample is relabelled (her_k huge); each relabelled goal must be the cell
+    achieved after this or a later transition of the episode, the reward 0 exactly when the
+    transition reaches it, and terminated exactly then."""
+    agent, buf, achieved = _corridor_episode(10**6)
     assert achieved == [(0, 1), (0, 2), (0, 1)]
     for k in range(30):
         o, act, rew, term, no = agent._batch(buf, jax.random.PRNGKey(k))
@@ -107,6 +113,18 @@ def test_her_relabelled_goal_reward_and_done_by_hand():
             hit = ach_next == g
             assert rew[i] == (0.0 if hit else -1.0)
             assert bool(term[i]) == hit
+
+
+def test_her_ratio_may_be_a_fraction():
+    """her_k relabelled per real sample: a fraction k / (k + 1) of the batch gets an
+    achieved cell as its goal (the episode's own goal, (0, 4), is never achieved here)."""
+    for her_k, want in ((0.5, 1 / 3), (4, 0.8), (0, 0.0)):
+        agent, buf, _ = _corridor_episode(her_k)
+        goals = np.concatenate(
+            [agent._batch(buf, jax.random.PRNGKey(k))[0]["desired_goal"] for k in range(40)]
+        )
+        relabelled = np.mean(np.any(goals != np.asarray([0, 4]), axis=-1))
+        assert abs(relabelled - want) < 0.04, (her_k, relabelled)
 
 
 def test_plain_dqn_batch_keeps_rewards():

@@ -88,8 +88,9 @@ class DQNConfig(ChunkedBudget):
     ``agents/common/mirror.py``): ``Q(s, .)`` averaged with the mirror image's Q-values,
     mirrored actions swapped. Needs a mirror-symmetric env (the Khepera envs without
     obstacles or with a symmetric layout)."""
-    her_k: int = 4
-    """HER relabelled samples per real one (paper's 4:1); only for variant 'her'."""
+    her_k: float = 4.0
+    """HER relabelled samples per real one (paper's 4:1; a fraction k / (k + 1) of each
+    batch gets a 'future' goal, so 0.5 relabels a third); only for variant 'her'."""
     shaping_scale: float = 1.0
     """Potential scale per cell of L1 goal distance; only for variant 'shape'."""
     chunk_steps: int = 20_000
