@@ -88,7 +88,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
-from rovernav.agents.common.mirror import env_mirror, paired
+from rovernav.agents.common.mirror import env_mirror, symmetrized
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -350,8 +350,7 @@ class DDPG:
         if self.mirror is None:
             return self.actor.apply(params, x)
         mx = self.net_input(self.mirror.obs(obs))
-        u, um = paired(lambda z: self.actor.apply(params, z), (x, mx))
-        return 0.5 * (u + self.mirror.action(um))
+        return symmetrized(lambda z: self.actor.apply(params, z), (x,), (mx,), self.mirror.action)
 
     def q_value(self, params, obs: jax.Array, u: jax.Array) -> jax.Array:
         """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``)."""
@@ -359,9 +358,8 @@ class DDPG:
         if self.mirror is None:
             return self.critic.apply(params, x, u)
         mx = self.net_input(self.mirror.obs(obs))
-        pair = ((x, mx), (u, self.mirror.action(u)))
-        q, qm = paired(lambda z, a: self.critic.apply(params, z, a), *pair)
-        return 0.5 * (q + qm)
+        critic = lambda z, a: self.critic.apply(params, z, a)  # noqa: E731
+        return symmetrized(critic, (x, u), (mx, self.mirror.action(u)))
 
     def greedy_action(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in env units, no noise."""

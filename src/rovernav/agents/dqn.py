@@ -36,7 +36,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
-from rovernav.agents.common.mirror import env_mirror, paired
+from rovernav.agents.common.mirror import env_mirror, symmetrized
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -201,8 +201,7 @@ class DQN:
         if self.mirror is None:
             return self.net.apply(params, self.net_input(obs))
         x, mx = self.net_input(obs), self.net_input(self.mirror.obs(obs))
-        q, qm = paired(lambda z: self.net.apply(params, z), (x, mx))
-        return 0.5 * (q + self.mirror.q_row(qm))
+        return symmetrized(lambda z: self.net.apply(params, z), (x,), (mx,), self.mirror.q_row)
 
     def greedy_action(self, params, obs):
         return jnp.argmax(self.q_values(params, obs), axis=-1).astype(jnp.int32)

@@ -1062,10 +1062,12 @@ def budget_line(quick: bool) -> str:
     ddpg_base = get_agent(LEARNED["ddpg"]).base_config
     dqn_cfg = dataclasses.replace(base, **dqn)
     ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
+    label = {agent: LABEL[m] for m, agent in LEARNED.items()}
+    where = {"free": "the free arena", "obstacles": "the obstacle arena"}
     on = [
-        f"{LABEL[m]} in the {'free' if a == 'free' else 'obstacle'} arena"
-        for (m, a), extra in ARENA_SETTINGS.items()
-        if extra.get("mirror")
+        f"{label[c.agent]} in {where[c.table]}"
+        for c in cells(1, quick)
+        if c.agent_config.get("mirror")
     ]
     mirrored = ", ".join(on) or "none"
 

@@ -50,8 +50,13 @@ def env_mirror(env, env_params, space=None) -> Mirror:
     return m
 
 
-def paired(apply: Callable[..., jax.Array], *pairs: tuple[jax.Array, jax.Array]):
-    """``apply`` on the first and on the second members of ``pairs`` in one call (the
-    pair stacked on a new leading axis); returns the two outputs."""
-    out = apply(*(jnp.stack([a, b]) for a, b in pairs))
-    return out[0], out[1]
+def symmetrized(
+    apply: Callable[..., jax.Array],
+    args: tuple[jax.Array, ...],
+    mirrored: tuple[jax.Array, ...],
+    out_map: Callable[[jax.Array], jax.Array] = lambda y: y,
+) -> jax.Array:
+    """``(apply(*args) + out_map(apply(*mirrored))) / 2``, both images in one call (each
+    argument and its image stacked on a new leading axis)."""
+    out = apply(*(jnp.stack([a, b]) for a, b in zip(args, mirrored, strict=True)))
+    return 0.5 * (out[0] + out_map(out[1]))

@@ -102,6 +102,13 @@ def _same_rows(a: np.ndarray, b: np.ndarray, tol: float = 1e-6, ends: bool = Fal
     return True
 
 
+def _flip(a: np.ndarray, cols: list[int], c: float) -> np.ndarray:
+    """``a`` with its columns ``cols`` reflected about the coordinate ``c``."""
+    a = a.copy()
+    a[:, cols] = 2.0 * c - a[:, cols]
+    return a
+
+
 def mirror_axes(scene: Scene, centre: tuple[float, float]) -> tuple[str, ...]:
     """The lines through ``centre`` the scene is its own mirror image about: ``"x"`` the
     horizontal one (y -> 2 cy - y), ``"y"`` the vertical one (x -> 2 cx - x). Walls,
@@ -112,18 +119,12 @@ def mirror_axes(scene: Scene, centre: tuple[float, float]) -> tuple[str, ...]:
     axes = []
     for axis, c in (("x", float(centre[1])), ("y", float(centre[0]))):
         k = 1 if axis == "x" else 0  # the coordinate that flips
-
-        def flip(a, cols, c=c):
-            a = a.copy()
-            a[:, cols] = 2.0 * c - a[:, cols]
-            return a
-
-        fbox = flip(box, [k, k + 2])
+        fbox = _flip(box, [k, k + 2], c)
         fbox[:, [k, k + 2]] = fbox[:, [k + 2, k]]  # min and max trade places
         if (
-            _same_rows(flip(cir, [k]), cir)
+            _same_rows(_flip(cir, [k], c), cir)
             and _same_rows(fbox, box)
-            and _same_rows(flip(seg, [k, k + 2]), seg, ends=True)
+            and _same_rows(_flip(seg, [k, k + 2], c), seg, ends=True)
         ):
             axes.append(axis)
     return tuple(axes)
