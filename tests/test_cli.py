@@ -153,6 +153,7 @@ BAD = [
     (["train", ENV, "dqn", "--set", "learning_rat=0.1"], "unknown config key 'learning_rat'"),
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
     (["train", ENV, "dqn", "--set", "mirror=true"], "needs a mirror-symmetric env"),
+    (["train", "rovernav/KheperaPositionContinuous-v0", "ddpg", "--set", "n_step=0"], "n_step"),
     (["train", "rovernav/KheperaPositionContinuous-v0", "dqn-khepera"], "discrete action space"),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),

@@ -113,6 +113,51 @@ def test_one_update_moves_the_targets_by_tau():
     assert int(new[6]) == 1
 
 
+def test_ddpg_critic_target_uses_the_n_step_sum():
+    # replay.n_step by hand: tests/agents/test_replay_nstep.py.
+    small = {"num_envs": 2, "buffer_size": 16, "gradient_steps": 1, "gamma": 0.5, "n_step": 3}
+    cfg = DDPGConfig(**{**TINY, **small})
+    agent = make_train(cfg, ENV, ENV.default_params)
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    assert "done" in ts.buffer.data
+    buf = ts.buffer
+    rng = np.random.default_rng(0)
+    rewards = rng.uniform(-1, 0, (6, 2)).astype(np.float32)
+    term = np.zeros((6, 2), bool)
+    term[2, 0] = True  # column 0: an episode ends at step 2
+    for t in range(6):
+        buf = replay.add(
+            buf,
+            {
+                "obs": jnp.asarray(rng.uniform(-1, 1, (2, 12)), jnp.float32),
+                "u": jnp.asarray(rng.uniform(-1, 1, (2, 2)), jnp.float32),
+                "reward": jnp.asarray(rewards[t]),
+                "terminated": jnp.asarray(term[t]),
+                "next_obs": jnp.asarray(rng.uniform(-1, 1, (2, 12)), jnp.float32),
+                "done": jnp.asarray(term[t]),
+            },
+        )
+    key = jax.random.PRNGKey(3)
+    _, (c_loss, _) = agent._update(agent.learner(ts), buf, key)
+    # The same samples, their targets summed by hand.
+    rows, cols = (np.asarray(x) for x in replay.sample_indices(buf, key, cfg.batch_size))
+    data = jax.tree.map(np.asarray, buf.data)
+    y = []
+    for r, c in zip(rows, cols, strict=True):
+        ret, k = 0.0, r
+        for j in range(3):
+            k = r + j
+            ret += 0.5**j * rewards[k, c]
+            if term[k, c] or k == 5:
+                break
+        disc = 0.0 if term[k, c] else 0.5 ** (k - r + 1)
+        nobs = data["next_obs"][k, c][None]
+        q_next = agent.q_value(ts.target_critic_params, nobs, agent.actor_u(ts.target_params, nobs))
+        y.append(ret + disc * float(q_next[0]))
+    q = agent.q_value(ts.critic_params, data["obs"][rows, cols], data["u"][rows, cols])
+    np.testing.assert_allclose(c_loss, np.mean((np.asarray(q) - np.array(y)) ** 2), rtol=1e-5)
+
+
 def test_ou_noise_reverts_and_restarts():
     cfg = DDPGConfig(**{**TINY, "ou_theta": 0.5, "ou_dt": 0.1, "noise_sigma": 0.0})
     agent = make_train(cfg, ENV, ENV.default_params)
@@ -174,10 +219,10 @@ LEARNING_TASK = dict(
 )
 
 
-@pytest.mark.parametrize("mirror", [False, True])
-def test_ddpg_learns_to_reach_targets_without_obstacles(mirror):
+@pytest.mark.parametrize(("mirror", "n_step"), [(False, 1), (True, 1), (False, 4)])
+def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step):
     params = ENV.make_params(**LEARNING_TASK_ENV)
-    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror)
+    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step)
     agent = make_train(cfg, ENV, params)
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
@@ -197,8 +242,8 @@ def test_ddpg_learns_to_reach_targets_without_obstacles(mirror):
         assert learned["mean_steps"] < 0.8 * params.max_steps, (s, learned)
 
 
-@pytest.mark.parametrize("mirror", [False, True])
-def test_resume_is_exact(tmp_path, mirror):
+@pytest.mark.parametrize(("mirror", "n_step"), [(False, 1), (True, 1), (False, 3)])
+def test_resume_is_exact(tmp_path, mirror, n_step):
     rc = dict(
         env_id="rovernav/KheperaPositionContinuous-v0",
         agent="ddpg",
@@ -214,6 +259,7 @@ def test_resume_is_exact(tmp_path, mirror):
             "batch_size": 32,
             "gradient_steps": 2,
             "mirror": mirror,
+            "n_step": n_step,
         },
         eval_episodes=4,
     )

@@ -45,6 +45,25 @@ lines through the start, a mirror-symmetric actor facing one sees a mirror-symme
 observation and must drive straight at it (measured before that refusal, 4 seeds: 15 of
 32 targets reached either way, mostly stopped in front of an obstacle).
 
+n-step targets (``n_step``, default 1; 4 in ``rovernav reproduce position-control``'s
+obstacle arena). The critic's target sums ``n`` rewards of the stored trajectory before it
+bootstraps (``replay.n_step``; cut at the episode's end, uncorrected for the exploration
+noise of the later steps, as Rainbow and D4PG). Why: with obstacles the one-step DDPG
+stops in front of an obstacle and times out, and its critic is flat in the action there.
+Measured (4 seeds, 0-3, the study's other DDPG settings: ``rovernav train
+rovernav/KheperaPositionContinuous-Obstacles-v0 ddpg --seeds 4 --set <them> n_step=N``):
+where seeds 0-2 stood on the test targets at 178, 45 and 270 degrees (eight runs, one-step
+targets), ``Q`` over a 9 x 9 grid of actions spans 0.13-0.57 on values of -31 to -38 (near
+``-d^2 / (1 - gamma)``, the value of standing there for ever), and the actor's ``v = 0``
+is within 0.06 of the grid's best: one 50 ms period of driving moves the robot 2.5 mm, and
+the critic of a policy that stands values one period of driving as one of standing. Test
+targets reached of 32 (greedy success on training targets): n = 1 15 (68.8 %), n = 4 26
+(84.4 %; with ``--seeds 8`` 52 of 64, every seed 4-8 of 8), n = 8 20 (66.8 %; one seed
+stands at the start for every target, three of 8 seeds with ``--seeds 8``), n = 20 11;
+gamma 0.995 with n = 1: 12 (54.9 %). In the free arena n = 4 is no gain (mirror-symmetric
+networks, 32 of 32 at 19.39 s per target against 19.09 s with n = 1), so the study keeps
+n = 1 there.
+
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
 script (Fco-Quiroga/gym-kheperaposition, ``Examples/Entrenamiento/DDPG_training.ipynb``,
@@ -132,6 +151,12 @@ class DDPGConfig(ChunkedBudget):
     ``u = clip((1 + m) squash(z), -1, 1)``, the gradient passing straight through the
     clip. 0 is the paper's actor, whose sigmoid reaches v_max only as z -> inf; with m > 0
     the bounds are reached at a finite z (m = 0.25: sigmoid 0.9, z = 2.2)."""
+    n_step: int = 1
+    """Steps of reward summed before the critic's target bootstraps (``replay.n_step``):
+    ``y = r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n Q'(s_{t+n}, mu'(s_{t+n}))``, cut at
+    the episode's end; 1 is DDPG's one-step target. Steps are stored transitions (with
+    ``action_repeat``, decisions, discounted by ``gamma ** action_repeat``). Uncorrected
+    for the exploration noise in the later steps (as Rainbow and D4PG)."""
     mirror: bool = False
     """Make the actor equivariant and the critic invariant under the env's reflection
     (``Env.mirror``; ``agents/common/mirror.py``): each is averaged over the observation
@@ -179,6 +204,7 @@ class DDPGConfig(ChunkedBudget):
                 "train_freq",
                 "chunk_steps",
                 "action_repeat",
+                "n_step",
             ),
             nonnegative=("gradient_steps", "learning_starts", "scene_bank"),
             discount=("gamma", "tau"),
@@ -381,6 +407,8 @@ class DDPG:
             "terminated": jnp.zeros(n, bool),
             "next_obs": obs,
         }
+        if self.cfg.n_step > 1:  # episode ends, where the n-step sums stop
+            example["done"] = jnp.zeros(n, bool)
         return DDPGState(
             params=actor,
             critic_params=critic,
@@ -423,6 +451,8 @@ class DDPG:
             "terminated": term,
             "next_obs": info["final_obs"],
         }
+        if self.cfg.n_step > 1:
+            tr["done"] = done
         collision = info.get("is_collision", jnp.zeros(n, bool))
         ep_len = ts.ep_len + info.get("substeps", 1)  # env steps (held actions: several)
         success = info.get("is_success", jnp.zeros(n, bool))
@@ -442,8 +472,11 @@ class DDPG:
     def critic_loss(self, critic, target_actor, target_critic, batch) -> jax.Array:
         nobs = batch["next_obs"]
         q_next = self.q_value(target_critic, nobs, self.actor_u(target_actor, nobs))
-        live = 1.0 - batch["terminated"].astype(jnp.float32)
-        y = jax.lax.stop_gradient(batch["reward"] + self.gamma * live * q_next)
+        if "discount" in batch:  # n-step: the sum's own bootstrap discount
+            discount = batch["discount"]
+        else:
+            discount = self.gamma * (1.0 - batch["terminated"].astype(jnp.float32))
+        y = jax.lax.stop_gradient(batch["reward"] + discount * q_next)
         q = self.q_value(critic, batch["obs"], batch["u"])
         return jnp.mean((q - y) ** 2)
 
@@ -470,6 +503,10 @@ class DDPG:
         actor, critic, t_actor, t_critic, a_opt, c_opt, updates = learner
         rows, cols = replay.sample_indices(buffer, key, self.cfg.batch_size)
         batch = replay.gather(buffer, rows, cols)
+        if self.cfg.n_step > 1:
+            ret, discount, last = replay.n_step(buffer, rows, cols, self.cfg.n_step, self.gamma)
+            nobs = replay.take(buffer.data["next_obs"], last, cols)
+            batch = {**batch, "reward": ret, "discount": discount, "next_obs": nobs}
         c_loss, c_grads = jax.value_and_grad(self.critic_loss)(critic, t_actor, t_critic, batch)
         c_upd, c_opt = self.critic_tx.update(c_grads, c_opt, critic)
         critic = optax.apply_updates(critic, c_upd)

@@ -121,3 +121,39 @@ def her_goals(
     goals = take(ach, (rows + off) % cap, cols)
     relabel = jax.random.uniform(k_mask, rows.shape) < future_p
     return goals, relabel
+
+
+def n_step(
+    buf: ReplayState,
+    rows: jax.Array,
+    cols: jax.Array,
+    n: int,
+    gamma: float | jax.Array,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Uncorrected n-step returns (Sutton 1988; Rainbow, D4PG) of sampled transitions.
+
+    Per sample: ``ret = sum_{j <= k} gamma^j r_{t+j}``, the bootstrap's ``discount``
+    (``gamma^(k + 1)``, or 0 where step ``k`` terminated) and the row of step ``k``, whose
+    ``next_obs`` is the state to bootstrap from; ``k`` is the first step of the sample's
+    column with ``done`` (its episode's end: termination or truncation), the newest row
+    written, or ``n - 1``, whichever comes first. Needs ``buf.data["reward"]``,
+    ``["terminated"]`` and ``["done"]``; ``n = 1`` is the one-step target.
+    """
+    cap, _ = _dims(buf)
+    oldest = (buf.head - buf.size) % cap
+    rel = (rows - oldest) % cap
+    j = jnp.arange(n)
+    look = (rows[:, None] + j[None, :]) % cap  # (B, n)
+    valid = rel[:, None] + j[None, :] < buf.size
+    c = cols[:, None]
+    done = take(buf.data["done"], look, c) & valid
+    last_valid = jnp.minimum(buf.size - 1 - rel, n - 1)
+    stop = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), last_valid)
+    stop = jnp.minimum(stop, last_valid)
+    powers = jnp.asarray(gamma, jnp.float32) ** j.astype(jnp.float32)
+    reward = take(buf.data["reward"], look, c)
+    ret = jnp.sum(jnp.where(j[None, :] <= stop[:, None], powers * reward, 0.0), axis=1)
+    last = jnp.take_along_axis(look, stop[:, None], axis=1)[:, 0]
+    term = take(buf.data["terminated"], last, cols)
+    discount = jnp.where(term, 0.0, jnp.asarray(gamma, jnp.float32) ** (stop + 1.0))
+    return ret, discount, last
