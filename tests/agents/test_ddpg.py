@@ -158,6 +158,23 @@ def test_ddpg_critic_target_uses_the_n_step_sum():
     np.testing.assert_allclose(c_loss, np.mean((np.asarray(q) - np.array(y)) ** 2), rtol=1e-5)
 
 
+def test_n_step_buffer_marks_time_limits_as_episode_ends():
+    # Three-step episodes that nothing ends sooner (targets 0.8 m out): step 3 is a time
+    # limit, an episode end for the n-step sums but no termination.
+    params = ENV.make_params(max_steps=3)
+    agent = make_train(DDPGConfig(**{**TINY, "n_step": 2}), ENV, params)
+    ts = agent.init(jax.random.PRNGKey(0))
+    step = jax.jit(agent._env_step)
+    for _ in range(4):
+        ts, _ = step(ts)
+    done = np.asarray(ts.buffer.data["done"][:4])
+    term = np.asarray(ts.buffer.data["terminated"][:4])
+    want = np.zeros((4, TINY["num_envs"]), bool)
+    want[2] = True
+    np.testing.assert_array_equal(done, want)
+    assert not term.any()
+
+
 def test_ou_noise_reverts_and_restarts():
     cfg = DDPGConfig(**{**TINY, "ou_theta": 0.5, "ou_dt": 0.1, "noise_sigma": 0.0})
     agent = make_train(cfg, ENV, ENV.default_params)
@@ -190,6 +207,9 @@ def test_config_is_checked_by_name():
     assert d.actor_hidden == (512, 512, 512) and d.critic_hidden == (512, 512, 512)
     assert d.actor_lr == d.critic_lr == 5e-5 and d.gamma == 0.99 and d.tau == 1e-3
     assert AGENTS["dqn-khepera"].base_config.hidden == (512, 512, 256)
+    for bad in (0, 2.5):
+        with pytest.raises(ConfigError, match="n_step"):
+            DDPGConfig(**TINY, n_step=bad).validate()
 
 
 #: The learning test's task and budget (``benchmarks/ddpg_test_task_seeds.py`` runs it for

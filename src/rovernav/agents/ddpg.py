@@ -8,7 +8,8 @@ The algorithm as Quiroga et al. (Appl. Sci. 2022) use it for Khepera IV position
   every gradient step;
 * the critic regresses on ``y = r + gamma (1 - terminated) Q'(s', mu'(s'))`` (mean squared
   error); termination (goal, failure) cuts the bootstrap, truncation (time limit) does
-  not: its ``s'`` is the real final observation (``info["final_obs"]``);
+  not: its ``s'`` is the real final observation (``info["final_obs"]``); with
+  ``n_step = n > 1`` the target sums ``n`` rewards first (see "n-step targets" below);
 * the actor climbs ``Q(s, mu(s))`` (the deterministic policy gradient), through the
   critic just updated;
 * exploration adds Ornstein-Uhlenbeck (default) or Gaussian noise to the actor's action;
@@ -153,10 +154,13 @@ class DDPGConfig(ChunkedBudget):
     the bounds are reached at a finite z (m = 0.25: sigmoid 0.9, z = 2.2)."""
     n_step: int = 1
     """Steps of reward summed before the critic's target bootstraps (``replay.n_step``):
-    ``y = r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n Q'(s_{t+n}, mu'(s_{t+n}))``, cut at
-    the episode's end; 1 is DDPG's one-step target. Steps are stored transitions (with
-    ``action_repeat``, decisions, discounted by ``gamma ** action_repeat``). Uncorrected
-    for the exploration noise in the later steps (as Rainbow and D4PG)."""
+    ``y = r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n Q'(s_{t+n}, mu'(s_{t+n}))``, cut
+    short at the episode's end or the newest transition stored (then bootstrapping with
+    ``gamma^(k+1)`` from the last one summed, ``k < n - 1``; only a termination drops the
+    bootstrap, a time limit keeps it); 1 is DDPG's one-step target. Steps are stored
+    transitions (with ``action_repeat``, decisions, discounted by ``gamma **
+    action_repeat``). Uncorrected for the exploration noise in the later steps (as Rainbow
+    and D4PG)."""
     mirror: bool = False
     """Make the actor equivariant and the critic invariant under the env's reflection
     (``Env.mirror``; ``agents/common/mirror.py``): each is averaged over the observation
@@ -209,6 +213,8 @@ class DDPGConfig(ChunkedBudget):
             nonnegative=("gradient_steps", "learning_starts", "scene_bank"),
             discount=("gamma", "tau"),
         )
+        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
+            raise ConfigError(f"n_step must be an integer, got {self.n_step!r}")
         for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):

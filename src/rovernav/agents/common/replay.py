@@ -4,12 +4,13 @@ Storage is ``(capacity_t, num_envs, ...)``: row ``t`` holds the transitions ever
 at vector step ``t``. Keeping time order per copy is what HER's 'future' strategy needs: the
 episode of a sampled transition continues down its column, so the future achieved goals are
 found by looking ahead at most ``max_episode_steps`` rows (episodes never run longer), with
-no episode bookkeeping at write time.
+no episode bookkeeping at write time. The same look-ahead gives DDPG's n-step returns
+(``n_step``): rewards down the column until the episode's ``done``.
 
 Why not flashbax: its trajectory buffer would serve the look-ahead, but it gathers whole
 sequences of every field; HER needs only the ``done`` flags and achieved goals of the
 sequence, which this buffer gathers alone (about 10x fewer bytes per sampled transition).
-For plain DQN the buffer is an ordinary uniform replay.
+For plain DQN and one-step DDPG the buffer is an ordinary uniform replay.
 """
 
 from __future__ import annotations
