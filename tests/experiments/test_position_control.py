@@ -350,3 +350,31 @@ def test_each_arena_is_driven_by_its_own_policy():
     cfg = {(c.agent, c.table): c.agent_config.get("mirror", False) for c in pc.cells(2, False)}
     assert cfg[("ddpg", "free")] and not cfg[("ddpg", "obstacles")]
     assert not cfg[("dqn-khepera", "free")] and not cfg[("dqn-khepera", "obstacles")]
+    # ... and 4-step critic targets in the obstacle arena only.
+    n = {(c.agent, c.table): c.agent_config.get("n_step", 1) for c in pc.cells(2, False)}
+    assert n[("ddpg", "obstacles")] == 4 and n[("ddpg", "free")] == 1
+    assert n[("dqn-khepera", "free")] == 1 and n[("dqn-khepera", "obstacles")] == 1
+
+
+def test_learned_per_target_compares_ddpg_and_dqn_target_by_target():
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    rows = []
+    # DQN: 20 s on every target but the last two (missed by both seeds); DDPG seed 0 19 s,
+    # seed 1 25 s on target 0 only, NaN elsewhere except 30 s on the last one.
+    n = len(TEST_BEARINGS_DEG)
+    for j, b in enumerate(TEST_BEARINGS_DEG):
+        q = 20.0 if j < n - 2 else float("nan")
+        d0 = 19.0 if j < n - 1 else 30.0
+        d1 = 25.0 if j == 0 else float("nan")
+        rows += [
+            _row("one-target", "obstacles", "dqn", f"time@{b:g}", 0, q),
+            _row("one-target", "obstacles", "dqn", f"time@{b:g}", 1, q),
+            _row("one-target", "obstacles", "ddpg", f"time@{b:g}", 0, d0),
+            _row("one-target", "obstacles", "ddpg", f"time@{b:g}", 1, d1),
+        ]
+    text = pc._learned_per_target(pc.report.group(rows), "obstacles")
+    # Both reached targets 0..n-3: DDPG 22 s on target 0 (19 and 25), 19 s on the others.
+    d = (22.0 + 19.0 * (n - 3)) / (n - 2)
+    assert f"on the {n - 2} targets both reached: DDPG {d:.2f} s vs DQN 20.00 s" in text
+    assert f"DDPG faster on {n - 3} of {n - 2}" in text
