@@ -360,8 +360,8 @@ def test_learned_per_target_compares_ddpg_and_dqn_target_by_target():
     from rovernav.envs.position import TEST_BEARINGS_DEG
 
     rows = []
-    # DQN: 20 s on every target but the last two (missed by both seeds); DDPG seed 0 19 s,
-    # seed 1 25 s on target 0 only, NaN elsewhere except 30 s on the last one.
+    # DQN: 20 s on every target but the last two (missed by both seeds); DDPG seed 0 19 s
+    # on every target but the last (30 s there), seed 1 25 s on target 0 only.
     n = len(TEST_BEARINGS_DEG)
     for j, b in enumerate(TEST_BEARINGS_DEG):
         q = 20.0 if j < n - 2 else float("nan")

@@ -109,7 +109,7 @@ In the obstacle arena DDPG's critic targets sum 4 rewards before they bootstrap
 one-step DDPG stopped in front of the obstacles (its critic flat in the action there).
 Measured, 4 seeds (0-3), this study's other settings, test targets: 26 of 32 reached
 against 15 of 32 (time-outs 2 against 16; greedy success on the training targets 84.4 %
-against 68.8 %), 21.31 s per target reached against 20.54 s, the difference being the
+against 54.9 %), 21.31 s per target reached against 20.54 s, the difference being the
 obstructed targets it now reaches (178 degrees: 3 of 4 seeds against none). In the free
 arena n = 4 was slower (mirror-symmetric networks: 19.39 s against 19.09 s; plain: 20.67
 s against 19.78 s), so that arena keeps one-step targets.
