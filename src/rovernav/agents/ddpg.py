@@ -58,12 +58,12 @@ targets), ``Q`` over a 9 x 9 grid of actions spans 0.13-0.57 on values of -31 to
 ``-d^2 / (1 - gamma)``, the value of standing there for ever), and the actor's ``v = 0``
 is within 0.06 of the grid's best: one 50 ms period of driving moves the robot 2.5 mm, and
 the critic of a policy that stands values one period of driving as one of standing. Test
-targets reached of 32 (greedy success on training targets): n = 1 15 (54.9 %), n = 4 26
-(84.4 %; with ``--seeds 8`` 52 of 64, every seed 4-8 of 8, 87.5 %), n = 8 20 (66.8 %; one
-seed stands at the start for every target, three of 8 seeds with ``--seeds 8``), n = 20 11
-(23.8 %); gamma 0.995 with n = 1: 12 (54.9 %). In the free arena n = 4 is no gain
-(mirror-symmetric networks, 32 of 32 at 19.39 s per target against 19.09 s with n = 1), so
-the study keeps n = 1 there.
+targets reached of 32 (greedy success on training targets): n = 1 15 (54.9 %), n = 3 21
+(80.2 %; one seed reached 1 of 8), n = 4 26 (84.4 %; with ``--seeds 8`` 52 of 64, every
+seed 4-8 of 8, 87.5 %), n = 8 20 (66.8 %; one seed stands at the start for every target,
+three of 8 seeds with ``--seeds 8``), n = 20 11 (23.8 %); gamma 0.995 with n = 1: 12
+(54.9 %). In the free arena n = 4 is no gain (mirror-symmetric networks, 32 of 32 at 19.39 s per
+target against 19.09 s with n = 1), so the study keeps n = 1 there.
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
