@@ -540,15 +540,8 @@ class HDQN:
     def hi_future_cells(self, buf: HiReplay, key, rows, cols):
         """End cell of a uniformly chosen option at or after each sample, same episode."""
         cap = self.hi_capacity
-        oldest = (buf.head[cols] - buf.size[cols]) % cap
-        rel = (rows - oldest) % cap
-        j = jnp.arange(HI_HORIZON)
-        look = (rows[:, None] + j[None, :]) % cap
-        valid = rel[:, None] + j[None, :] < buf.size[cols][:, None]
-        done = replay.take(buf.data["done"], look, cols[:, None]) & valid
-        last_valid = jnp.minimum(buf.size[cols] - 1 - rel, HI_HORIZON - 1)
-        first_done = jnp.where(done.any(1), jnp.argmax(done, 1), last_valid)
-        end = jnp.minimum(first_done, last_valid)
+        head, size = buf.head[cols], buf.size[cols]  # this buffer keeps one per column
+        _, end = replay.episode_window(buf.data["done"], rows, cols, head, size, HI_HORIZON)
         off = jnp.floor(jax.random.uniform(key, rows.shape) * (end + 1)).astype(jnp.int32)
         ach = buf.data["next_obs"]["achieved_goal"]
         return replay.take(ach, (rows + off) % cap, cols)

@@ -934,15 +934,21 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _target_times(g, arena: str, method: str) -> list[list[float]]:
+    """Per test target of the one-target task, ``method``'s time in each seed (NaN where
+    that seed missed it; an empty list where the method has no rows)."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    return [g.get(("one-target", arena, method, f"time@{b:g}"), []) for b in TEST_BEARINGS_DEG]
+
+
 def _paired_time(g, arena: str) -> str:
     """Mean time of each learned agent beside each classical controller's on the same
     targets: for every seed, the single-target runs that seed reached, averaged over seeds
     (a learned agent that reaches only the easy targets looks fast on its own mean)."""
-    from rovernav.envs.position import TEST_BEARINGS_DEG
-
     parts = []
     for m in LEARNED:
-        per_target = [g.get(("one-target", arena, m, f"time@{b:g}"), []) for b in TEST_BEARINGS_DEG]
+        per_target = _target_times(g, arena, m)
         if not per_target[0]:
             continue
         t = np.asarray(per_target, np.float64)  # (target, seed)
@@ -953,12 +959,7 @@ def _paired_time(g, arena: str) -> str:
         own = float(np.mean([t[reached[:, s], s].mean() for s in np.flatnonzero(seeds)]))
         others = []
         for c in CLASSICAL[arena]:
-            tc = np.asarray(
-                [
-                    g.get(("one-target", arena, c, f"time@{b:g}"), [np.nan])[0]
-                    for b in TEST_BEARINGS_DEG
-                ]
-            )
+            tc = np.asarray([v[0] if v else np.nan for v in _target_times(g, arena, c)])
             same = np.mean([np.nanmean(tc[reached[:, s]]) for s in np.flatnonzero(seeds)])
             others.append(f"{LABEL[c]} {same:.2f} s")
         parts.append(f"{LABEL[m]} {own:.2f} s vs {', '.join(others)}")
@@ -971,11 +972,9 @@ def _learned_per_target(g, arena: str) -> str:
     """DDPG against DQN target by target: each test target's mean time over the seeds that
     reached it, on the targets both reached (their seeds are not paired, and one that
     reaches the obstructed targets as well has the slower mean over what it reached)."""
-    from rovernav.envs.position import TEST_BEARINGS_DEG
-
     per = {}
     for m in ("ddpg", "dqn"):
-        t = [g.get(("one-target", arena, m, f"time@{b:g}"), []) for b in TEST_BEARINGS_DEG]
+        t = _target_times(g, arena, m)
         if not all(t):
             return ""
         per[m] = np.asarray([finite_mean(v) for v in t], np.float64)
@@ -1101,18 +1100,15 @@ def budget_line(quick: bool) -> str:
     ddpg_cfg = dataclasses.replace(ddpg_base, **ddpg)
     label = {agent: LABEL[m] for m, agent in LEARNED.items()}
     where = {"free": "the free arena", "obstacles": "the obstacle arena"}
-    on = [
-        f"{label[c.agent]} in {where[c.table]}"
-        for c in cells(1, quick)
-        if c.agent_config.get("mirror")
-    ]
-    mirrored = ", ".join(on) or "none"
-    n_steps = [
+    study_cells = cells(1, quick)
+    mirrored = ", ".join(
+        f"{label[c.agent]} in {where[c.table]}" for c in study_cells if c.agent_config.get("mirror")
+    )
+    n_step = ", ".join(
         f"{label[c.agent]} {c.agent_config['n_step']} in {where[c.table]}"
-        for c in cells(1, quick)
+        for c in study_cells
         if c.agent_config.get("n_step", 1) > 1
-    ]
-    n_step = ", ".join(n_steps) or "none"
+    )
 
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
@@ -1122,8 +1118,8 @@ def budget_line(quick: bool) -> str:
         "networks DQN "
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
-        f"{ddpg.get('action_margin', 0.0):g}, mirror-symmetric networks: {mirrored}, "
-        f"n-step critic targets: {n_step} "
+        f"{ddpg.get('action_margin', 0.0):g}, mirror-symmetric networks: {mirrored or 'none'}, "
+        f"n-step critic targets: {n_step or 'none'} "
         "(the authors': 512 wide, batch 32, 800,000 steps and updates, every period, no "
         "margin, plain networks, one-step targets; why the study differs: "
         "experiments/position_control.py)."

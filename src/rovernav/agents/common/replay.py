@@ -76,6 +76,36 @@ def gather(buf: ReplayState, rows: jax.Array, cols: jax.Array) -> Any:
     return jax.tree.map(lambda d: take(d, rows, cols), buf.data)
 
 
+def episode_window(
+    done: jax.Array,
+    rows: jax.Array,
+    cols: jax.Array,
+    head: jax.Array,
+    size: jax.Array,
+    horizon: int,
+) -> tuple[jax.Array, jax.Array]:
+    """The look-ahead down each sample's column that HER and n-step returns share.
+
+    ``done``: a ``(capacity_t, num_envs)`` flag array (episode ended after the
+    transition); ``head`` and ``size``: the buffer's, scalars or one per sample (a buffer
+    with a head per column). Returns ``look``, the rows ``rows + j`` for ``j < horizon``
+    (``(B, horizon)``, wrapped), and ``stop``, the offset of the sample's episode's last
+    transition among them: its first ``done`` at or after the sample, else the newest row
+    written, at most ``horizon - 1``.
+    """
+    cap = done.shape[0]
+    size = jnp.asarray(size)
+    rel = (rows - (head - size) % cap) % cap  # age rank of each sample's row
+    j = jnp.arange(horizon)
+    look = (rows[:, None] + j[None, :]) % cap
+    valid = rel[:, None] + j[None, :] < size[..., None]
+    ended = take(done, look, cols[:, None]) & valid
+    last_valid = jnp.minimum(size - 1 - rel, horizon - 1)
+    # The first done (never past the last valid row, since invalid rows are masked).
+    stop = jnp.where(ended.any(axis=1), jnp.argmax(ended, axis=1), last_valid)
+    return look, stop
+
+
 def future_offsets(
     buf: ReplayState, key: jax.Array, rows: jax.Array, cols: jax.Array, horizon: int
 ) -> jax.Array:
@@ -85,17 +115,7 @@ def future_offsets(
 
     Needs ``buf.data["done"]`` (bool, episode ended after this transition).
     """
-    cap, _ = _dims(buf)
-    oldest = (buf.head - buf.size) % cap
-    rel = (rows - oldest) % cap  # age rank of each sample's row
-    j = jnp.arange(horizon)
-    look_rows = (rows[:, None] + j[None, :]) % cap  # (B, horizon)
-    valid = rel[:, None] + j[None, :] < buf.size
-    done = take(buf.data["done"], look_rows, cols[:, None]) & valid
-    # First done at or after the sample; else the last valid row.
-    last_valid = jnp.minimum(buf.size - 1 - rel, horizon - 1)
-    first_done = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), last_valid)
-    end = jnp.minimum(first_done, last_valid)
+    _, end = episode_window(buf.data["done"], rows, cols, buf.head, buf.size, horizon)
     u = jax.random.uniform(key, rows.shape)
     return jnp.floor(u * (end + 1)).astype(jnp.int32)
 
@@ -140,19 +160,10 @@ def n_step(
     written, or ``n - 1``, whichever comes first. Needs ``buf.data["reward"]``,
     ``["terminated"]`` and ``["done"]``; ``n = 1`` is the one-step target.
     """
-    cap, _ = _dims(buf)
-    oldest = (buf.head - buf.size) % cap
-    rel = (rows - oldest) % cap
+    look, stop = episode_window(buf.data["done"], rows, cols, buf.head, buf.size, n)
     j = jnp.arange(n)
-    look = (rows[:, None] + j[None, :]) % cap  # (B, n)
-    valid = rel[:, None] + j[None, :] < buf.size
-    c = cols[:, None]
-    done = take(buf.data["done"], look, c) & valid
-    last_valid = jnp.minimum(buf.size - 1 - rel, n - 1)
-    stop = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), last_valid)
-    stop = jnp.minimum(stop, last_valid)
     powers = jnp.asarray(gamma, jnp.float32) ** j.astype(jnp.float32)
-    reward = take(buf.data["reward"], look, c)
+    reward = take(buf.data["reward"], look, cols[:, None])
     ret = jnp.sum(jnp.where(j[None, :] <= stop[:, None], powers * reward, 0.0), axis=1)
     last = jnp.take_along_axis(look, stop[:, None], axis=1)[:, 0]
     term = take(buf.data["terminated"], last, cols)
