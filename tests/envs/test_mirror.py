@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rovernav.agents.common.config import ConfigError
+from rovernav.agents.common.mirror import symmetrized
 from rovernav.agents.ddpg import DDPGConfig
 from rovernav.agents.ddpg import make_train as make_ddpg
 from rovernav.agents.dqn import DQNConfig
@@ -184,3 +185,82 @@ def test_mirror_axes_by_hand():
     near = Layout(circles=((0.3000004, 0.5, 0.05), (0.3000006, -0.5, 0.05)))
     assert mirror_axes(layout_scene(near, 1.2), (0.0, 0.0)) == ("x",)
     assert mirror_axes(layout_scene(Layout(circles=((0.3, 0.5, 0.05),)), 1.2), (0, 0)) == ()
+
+
+def test_the_gated_mirror_holds_only_where_nothing_is_sensed():
+    m = Mirror((1, 0, 2, 3), (1.0, 1.0, -1.0, 1.0), (0,), (), gate=(2, 3))
+    m.check()
+    x = jnp.asarray([[0.3, 0.4, 0.0, 0.0], [0.3, 0.4, 0.0, 0.2], [0.1, 0.0, -0.5, 0.0]])
+    np.testing.assert_array_equal(m.holds(x), [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(Mirror((0,), (1.0,), (0,)).holds(jnp.zeros((2, 1))), [1, 1])
+    with pytest.raises(ValueError, match="gate index"):
+        Mirror((0, 1), (1.0, 1.0), (0,), (), gate=(2,)).check()
+    # The Khepera's gated map is the plain one's, gated on the IR block, in any layout.
+    for obstacles in (False, True):
+        env = PositionEnv(obstacles=obstacles)
+        g = env.mirror_unsensed(env.default_params)
+        assert g.gate == tuple(range(4, 12))
+        assert g.obs_perm == PositionEnv().mirror(PositionEnv().default_params).obs_perm
+    env = PositionEnv(obstacles=True)
+    assert AutoReset(ActionRepeat(env, 4)).mirror_unsensed(env.default_params) == g
+    assert MarsEnv(10, 10).mirror_unsensed(MarsEnv(10, 10).default_params) is None
+
+
+def test_symmetrized_with_a_gate_by_hand():
+    # f(x) = x[..., :2] * (1, 2); image map flips the second coordinate's sign.
+    f = lambda x: x * jnp.asarray([1.0, 2.0])  # noqa: E731
+    x = jnp.asarray([[1.0, 3.0], [1.0, 3.0]])
+    mx = jnp.asarray([[5.0, 7.0], [5.0, 7.0]])
+    flip = lambda y: y * jnp.asarray([1.0, -1.0])  # noqa: E731
+    out = symmetrized(f, (x,), (mx,), flip, holds=jnp.asarray([1.0, 0.0]))
+    # Holds: ((1, 6) + (5, -14)) / 2 = (3, -4); not: the plain f(x) = (1, 6).
+    np.testing.assert_allclose(out, [[3.0, -4.0], [1.0, 6.0]])
+
+
+def _sensed(obs, k):
+    """``obs`` with IR sensor ``k`` (0-7) reading 0.4, the others 0."""
+    return obs.at[..., 4:].set(0.0).at[..., 4 + k].set(0.4)
+
+
+def test_gated_ddpg_and_dqn_are_symmetric_where_nothing_is_sensed_and_plain_elsewhere():
+    env = PositionEnv(continuous=True, obstacles=True)  # DEFAULT_LAYOUT: no mirror of its own
+    p = env.default_params
+    nets = dict(actor_hidden=(16, 16), critic_hidden=(16, 16), final_init=0.3)
+    with pytest.raises(ConfigError, match="mirror-symmetric"):
+        make_ddpg(DDPGConfig(mirror=True, **nets), env, p)
+    with pytest.raises(ConfigError, match="needs mirror=true"):
+        make_ddpg(DDPGConfig(mirror_gate=True, **nets), env, p)
+    ag = make_ddpg(DDPGConfig(mirror=True, mirror_gate=True, **nets), env, p)
+    plain = make_ddpg(DDPGConfig(**nets), env, p)
+    ts = ag.init(jax.random.PRNGKey(0))
+    m = ag.mirror
+    obs = jax.random.uniform(jax.random.PRNGKey(1), (6, 12)).at[:, 4:].set(0.0)
+    u = ag.actor_u(ts.params, obs)
+    assert np.abs(np.asarray(u[:, 1])).max() > 1e-3
+    np.testing.assert_allclose(
+        ag.actor_u(ts.params, m.obs(obs)), u * jnp.asarray([1.0, -1.0]), atol=1e-6
+    )
+    q = ag.q_value(ts.critic_params, obs, u)
+    np.testing.assert_allclose(ag.q_value(ts.critic_params, m.obs(obs), m.action(u)), q, rtol=1e-5)
+    straight = _symmetric_obs().at[4:].set(0.0)
+    assert float(ag.greedy_action(ts.params, straight)[1]) == pytest.approx(0.0, abs=1e-6)
+    # An obstacle dead ahead (front sensor 3): symmetric observation, yet the gated actor
+    # may turn; it is the plain network there, the same params giving the same output.
+    for k in (3, 2):
+        s = _sensed(obs, k)
+        np.testing.assert_allclose(ag.actor_u(ts.params, s), plain.actor_u(ts.params, s), atol=1e-6)
+        np.testing.assert_allclose(
+            ag.q_value(ts.critic_params, s, u), plain.q_value(ts.critic_params, s, u), rtol=1e-6
+        )
+    assert abs(float(ag.greedy_action(ts.params, _sensed(straight, 3))[1])) > 1e-4
+
+    denv = PositionEnv(obstacles=True)
+    dq = make_dqn(DQNConfig(mirror=True, mirror_gate=True, hidden=(16,)), denv, p)
+    dplain = make_dqn(DQNConfig(hidden=(16,)), denv, p)
+    dts = dq.init(jax.random.PRNGKey(0))
+    qv = dq.q_values(dts.params, obs)
+    np.testing.assert_allclose(dq.q_values(dts.params, dq.mirror.obs(obs)), qv[:, ::-1], rtol=1e-5)
+    s = _sensed(obs, 3)
+    np.testing.assert_allclose(
+        dq.q_values(dts.params, s), dplain.q_values(dts.params, s), rtol=1e-6
+    )

@@ -166,6 +166,10 @@ class DDPGConfig(ChunkedBudget):
     (``Env.mirror``; ``agents/common/mirror.py``): each is averaged over the observation
     and its mirror image. Needs a mirror-symmetric env (the Khepera envs without
     obstacles or with a symmetric layout)."""
+    mirror_gate: bool = False
+    """With ``mirror``: claim the symmetry only where the range sensors sense nothing
+    (``Env.mirror_unsensed``; the plain networks elsewhere), which an asymmetric obstacle
+    layout accepts."""
     normalize_obs: bool = True
     """Scale observations to [-1, 1] with the observation space's (finite) bounds."""
     noise: Literal["ou", "gaussian"] = "ou"
@@ -343,7 +347,11 @@ class DDPG:
         self.squash = tuple(squash)
         self.act_low = jnp.asarray(low, jnp.float32)
         self.act_high = jnp.asarray(high, jnp.float32)
-        self.mirror = env_mirror(env, env_params, space) if config.mirror else None
+        if config.mirror_gate and not config.mirror:
+            raise ConfigError("mirror_gate=true needs mirror=true")
+        self.mirror = (
+            env_mirror(env, env_params, space, config.mirror_gate) if config.mirror else None
+        )
 
         obs_space = env.observation_space(env_params)
         olo = np.broadcast_to(np.asarray(obs_space.low, np.float64), obs_space.shape).reshape(-1)
@@ -382,7 +390,13 @@ class DDPG:
         if self.mirror is None:
             return self.actor.apply(params, x)
         mx = self.net_input(self.mirror.obs(obs))
-        return symmetrized(lambda z: self.actor.apply(params, z), (x,), (mx,), self.mirror.action)
+        return symmetrized(
+            lambda z: self.actor.apply(params, z),
+            (x,),
+            (mx,),
+            self.mirror.action,
+            self.mirror.holds(obs) if self.mirror.gate else None,
+        )
 
     def q_value(self, params, obs: jax.Array, u: jax.Array) -> jax.Array:
         """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``)."""
@@ -391,7 +405,8 @@ class DDPG:
             return self.critic.apply(params, x, u)
         mx = self.net_input(self.mirror.obs(obs))
         critic = lambda z, a: self.critic.apply(params, z, a)  # noqa: E731
-        return symmetrized(critic, (x, u), (mx, self.mirror.action(u)))
+        holds = self.mirror.holds(obs) if self.mirror.gate else None
+        return symmetrized(critic, (x, u), (mx, self.mirror.action(u)), holds=holds)
 
     def greedy_action(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in env units, no noise."""

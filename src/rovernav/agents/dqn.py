@@ -88,6 +88,10 @@ class DQNConfig(ChunkedBudget):
     ``agents/common/mirror.py``): ``Q(s, .)`` averaged with the mirror image's Q-values,
     mirrored actions swapped. Needs a mirror-symmetric env (the Khepera envs without
     obstacles or with a symmetric layout)."""
+    mirror_gate: bool = False
+    """With ``mirror``: claim the symmetry only where the range sensors sense nothing
+    (``Env.mirror_unsensed``; the plain network elsewhere), which an asymmetric obstacle
+    layout accepts."""
     her_k: float = 4.0
     """HER relabelled samples per real one (paper's 4:1; a fraction k / (k + 1) of each
     batch gets a 'future' goal, so 0.5 relabels a third); only for variant 'her'."""
@@ -176,8 +180,10 @@ class DQN:
             )
         self.n_actions = space.n
         self.mirror = None
+        if config.mirror_gate and not config.mirror:
+            raise ConfigError("mirror_gate=true needs mirror=true")
         if config.mirror:
-            self.mirror = env_mirror(env, env_params)
+            self.mirror = env_mirror(env, env_params, gated=config.mirror_gate)
             if self.goal_env:  # a Mirror permutes a flat observation vector
                 raise ConfigError("mirror=true needs an env with flat (Box) observations")
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
@@ -201,7 +207,10 @@ class DQN:
         if self.mirror is None:
             return self.net.apply(params, self.net_input(obs))
         x, mx = self.net_input(obs), self.net_input(self.mirror.obs(obs))
-        return symmetrized(lambda z: self.net.apply(params, z), (x,), (mx,), self.mirror.q_row)
+        holds = self.mirror.holds(obs) if self.mirror.gate else None
+        return symmetrized(
+            lambda z: self.net.apply(params, z), (x,), (mx,), self.mirror.q_row, holds
+        )
 
     def greedy_action(self, params, obs):
         return jnp.argmax(self.q_values(params, obs), axis=-1).astype(jnp.int32)

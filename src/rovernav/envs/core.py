@@ -114,6 +114,10 @@ class Mirror:
     obs_sign: tuple[float, ...]
     act_perm: tuple[int, ...]
     act_sign: tuple[float, ...] = ()
+    gate: tuple[int, ...] = ()
+    """Observation indices that must all read 0 for the reflection to hold (``()``: it
+    holds everywhere). ``Env.mirror_unsensed`` gives such a map: the robot's own frame is
+    mirror-symmetric wherever its range sensors sense nothing, whatever lies beyond them."""
 
     def check(self) -> None:
         for perm, sign, what in (
@@ -125,6 +129,17 @@ class Mirror:
                 raise ValueError(f"mirror: the {what} map is not a signed permutation")
             if any(perm[perm[i]] != i or sign[i] * sign[perm[i]] != 1.0 for i in range(n)):
                 raise ValueError(f"mirror: the {what} map is not its own inverse")
+        if any(not 0 <= i < len(self.obs_perm) for i in self.gate):
+            raise ValueError("mirror: a gate index is outside the observation")
+
+    def holds(self, x: jax.Array) -> jax.Array:
+        """1.0 where the reflection holds for observation ``x`` (every gate reading 0), else
+        0.0; shape ``x.shape[:-1]``."""
+        x = jnp.asarray(x)
+        if not self.gate:
+            return jnp.ones(x.shape[:-1], jnp.float32)
+        sensed = jnp.any(x[..., jnp.asarray(self.gate)] != 0, axis=-1)
+        return jnp.where(sensed, 0.0, 1.0).astype(jnp.float32)
 
     def obs(self, x: jax.Array) -> jax.Array:
         x = jnp.asarray(x)
@@ -191,6 +206,14 @@ class Env(ABC, Generic[TState, TParams]):
         """The reflection the env is symmetric under (``Mirror``), or None (the default).
 
         Agents with ``mirror=True`` build it into their networks (``agents/common/mirror.py``).
+        """
+        return None
+
+    def mirror_unsensed(self, params: TParams) -> Mirror | None:
+        """A reflection that holds only where some sensors read nothing (``Mirror.gate``), for
+        scenes that are not their own mirror image; None (the default) where there is none.
+
+        Agents with ``mirror=True, mirror_gate=True`` use it.
         """
         return None
 

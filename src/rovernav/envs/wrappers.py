@@ -58,6 +58,9 @@ class Wrapper(Env):
     def mirror(self, params):
         return self.env.mirror(params)
 
+    def mirror_unsensed(self, params):
+        return self.env.mirror_unsensed(params)
+
 
 def _where_tree(cond, a, b):
     return jax.tree.map(lambda x, y: jnp.where(cond, x, y), a, b)
@@ -174,6 +177,9 @@ class FlattenGoal(Wrapper):
 
     def mirror(self, params):
         return None  # the inner env's map is for its dict observations
+
+    def mirror_unsensed(self, params):
+        return None
 
 
 class ActionRepeat(Wrapper):

@@ -6,6 +6,9 @@ Each network is averaged over the observation ``s`` and its mirror image ``M s``
 * DDPG's actor, equivariant: ``mu(s) = (f(s) + A f(M s)) / 2``, ``A`` the action's map;
 * DDPG's critic, invariant: ``Q(s, u) = (q(s, u) + q(M s, A u)) / 2``.
 
+With a gated map (``Mirror.gate``, ``mirror_gate=True``) the average is taken only where
+the map holds (nothing sensed) and the plain network's output is used elsewhere.
+
 So the learned functions respect the symmetry exactly, by construction rather than by
 augmenting the replay (Ravindran and Barto 2001's MDP homomorphisms; van der Pol et al.
 2020 build it into the layers instead, which costs nothing at run time but needs a layer
@@ -25,14 +28,20 @@ from rovernav.agents.common.config import ConfigError
 from rovernav.envs.core import Box, Mirror
 
 
-def env_mirror(env, env_params, space=None) -> Mirror:
+def env_mirror(env, env_params, space=None, gated: bool = False) -> Mirror:
     """The env's reflection, checked; ``space`` (a ``Box`` action space) must map onto
-    itself, so that the map commutes with scaling actions to [-1, 1]."""
-    m = env.mirror(env_params)
+    itself, so that the map commutes with scaling actions to [-1, 1]. ``gated``: the
+    reflection that holds only where nothing is sensed (``Env.mirror_unsensed``)."""
+    m = env.mirror_unsensed(env_params) if gated else env.mirror(env_params)
+    if m is None and gated:
+        raise ConfigError(
+            f"mirror_gate=true needs an env with a sensor-gated reflection; {env.name!r} has none"
+        )
     if m is None:
         raise ConfigError(
             f"mirror=true needs a mirror-symmetric env; {env.name!r} with these parameters "
-            "is not (an asymmetric obstacle layout, or an env without a reflection)"
+            "is not (an asymmetric obstacle layout, or an env without a reflection; "
+            "mirror_gate=true asks for the symmetry only where nothing is sensed)"
         )
     try:
         m.check()
@@ -55,8 +64,18 @@ def symmetrized(
     args: tuple[jax.Array, ...],
     mirrored: tuple[jax.Array, ...],
     out_map: Callable[[jax.Array], jax.Array] = lambda y: y,
+    holds: jax.Array | None = None,
 ) -> jax.Array:
     """``(apply(*args) + out_map(apply(*mirrored))) / 2``, both images in one call (each
-    argument and its image stacked on a new leading axis)."""
+    argument and its image stacked on a new leading axis).
+
+    ``holds`` (``Mirror.holds`` of the observations, 1 or 0 per sample): where it is 0 the
+    plain ``apply(*args)`` is returned instead, i.e. the symmetric part plus ``1 - holds``
+    times the antisymmetric part ``(f - out_map(f_mirrored)) / 2``, so one network serves
+    both regimes and its gradient reaches both."""
     out = apply(*(jnp.stack([a, b]) for a, b in zip(args, mirrored, strict=True)))
-    return 0.5 * (out[0] + out_map(out[1]))
+    plain, image = out[0], out_map(out[1])
+    if holds is None:
+        return 0.5 * (plain + image)
+    h = jnp.asarray(holds, plain.dtype).reshape(holds.shape + (1,) * (plain.ndim - holds.ndim))
+    return 0.5 * (plain + image) + (1.0 - h) * 0.5 * (plain - image)

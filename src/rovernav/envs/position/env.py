@@ -348,12 +348,26 @@ class PositionEnv(Env[PositionState, PositionParams]):
         ]
         if not axes:
             return None
+        return self._robot_mirror()
+
+    def mirror_unsensed(self, params: PositionParams) -> Mirror | None:
+        """The robot's left-right reflection (as ``mirror``'s), gated on the IR ring: it is
+        claimed only where all eight sensors read 0 (``Mirror.gate``), in any layout.
+
+        Not an exact symmetry of an asymmetric scene: what lies beyond the 0.2 m range is not
+        mirrored, but the observation does not show it either, so an agent that uses this
+        map treats "nothing sensed" alike on both sides (as the Braitenberg controllers do)
+        and is free to break the symmetry once an obstacle is sensed.
+        """
+        return self._robot_mirror(gate=tuple(range(4, 12)))
+
+    def _robot_mirror(self, gate: tuple[int, ...] = ()) -> Mirror:
         ir = (6, 5, 4, 3, 2, 1, 0, 7)
         obs_perm = (0, 1, 2, 3, *(4 + i for i in ir))
         obs_sign = (1.0, -1.0, 1.0, -1.0) + (1.0,) * 8
         if self.continuous:
-            return Mirror(obs_perm, obs_sign, (0, 1), (1.0, -1.0))
-        return Mirror(obs_perm, obs_sign, (2, 1, 0))
+            return Mirror(obs_perm, obs_sign, (0, 1), (1.0, -1.0), gate)
+        return Mirror(obs_perm, obs_sign, (2, 1, 0), (), gate)
 
     # -- dynamics ---------------------------------------------------------------------
     def command(self, action: Any, params: PositionParams) -> tuple[jax.Array, jax.Array]:
