@@ -11,7 +11,7 @@ from rovernav.agents import AGENTS
 from rovernav.agents.common import replay
 from rovernav.agents.common.config import ConfigError, config_from_dict
 from rovernav.agents.common.driver import RunConfig, json_safe, load_run, train
-from rovernav.agents.ddpg import DDPGConfig, make_train
+from rovernav.agents.ddpg import Critic, DDPGConfig, Value, make_train
 from rovernav.controllers import random_policy
 from rovernav.envs.position import PositionEnv
 from rovernav.evaluation.rollout import rollout, summarize
@@ -239,10 +239,13 @@ LEARNING_TASK = dict(
 )
 
 
-@pytest.mark.parametrize(("mirror", "n_step"), [(False, 1), (True, 1), (False, 4)])
-def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step):
+@pytest.mark.parametrize(
+    ("mirror", "n_step", "critic_form"),
+    [(False, 1, "q"), (True, 1, "q"), (False, 4, "q"), (False, 1, "advantage")],
+)
+def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_form):
     params = ENV.make_params(**LEARNING_TASK_ENV)
-    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step)
+    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step, critic_form=critic_form)
     agent = make_train(cfg, ENV, params)
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
@@ -303,3 +306,84 @@ def test_resume_is_exact(tmp_path, mirror, n_step):
     rows = (tmp_path / "part" / "metrics.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3 * 2  # header + 3 chunks x 2 seeds, no duplicates
     assert math.isfinite(float(rows[-1].split(",")[8]))  # the critic loss is logged
+
+
+def test_advantage_critic_by_hand():
+    cfg = DDPGConfig(**{**TINY, "critic_form": "advantage", "advantage_scale": 0.1, "gamma": 0.5})
+    agent = make_train(cfg, ENV, ENV.default_params)
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    cp = ts.critic_params["params"]
+    assert set(cp) == {"v", "a"}  # a value net and an advantage net
+    rng = np.random.default_rng(1)
+    obs = jnp.asarray(rng.uniform(0, 1, (5, 12)), jnp.float32)
+    u = jnp.asarray(rng.uniform(-1, 1, (5, 2)), jnp.float32)
+    ref = jnp.asarray(rng.uniform(-1, 1, (5, 2)), jnp.float32)
+    x = agent.net_input(obs)
+    vnet, anet = Value((8,), cfg.final_init), Critic((8,), 1, cfg.final_init)
+    v = vnet.apply({"params": cp["v"]}, x)
+    a = lambda w: anet.apply({"params": cp["a"]}, x, w)  # noqa: E731
+    q = agent.q_value(ts.critic_params, obs, u, ref)
+    np.testing.assert_allclose(q, v + 0.1 * (a(u) - a(ref)), rtol=1e-5, atol=1e-6)
+    # At the reference action Q is V exactly.
+    np.testing.assert_allclose(agent.q_value(ts.critic_params, obs, ref, ref), v, rtol=1e-6)
+    np.testing.assert_allclose(agent.state_value(ts.critic_params, obs), v, rtol=1e-6)
+    # The critic's loss: target r + gamma (1 - term) V'(s'), prediction with the actor's
+    # own action (before the step) as the advantage's zero.
+    nobs = jnp.asarray(rng.uniform(0, 1, (5, 12)), jnp.float32)
+    batch = {
+        "obs": obs,
+        "u": u,
+        "reward": jnp.asarray([-1.0, -0.5, 0.0, -2.0, -0.25]),
+        "terminated": jnp.asarray([False, True, False, False, True]),
+        "next_obs": nobs,
+        "u_ref": ref,
+    }
+    tcp = ts.target_critic_params["params"]
+    v_next = np.asarray(vnet.apply({"params": tcp["v"]}, agent.net_input(nobs)))
+    y = np.asarray(batch["reward"]) + 0.5 * (1 - np.asarray(batch["terminated"])) * v_next
+    loss = agent.critic_loss(ts.critic_params, ts.target_params, ts.target_critic_params, batch)
+    np.testing.assert_allclose(loss, np.mean((np.asarray(q) - y) ** 2), rtol=1e-5)
+    # The actor's gradient is c dA/du at mu(s): zero through V.
+    g = jax.grad(agent.actor_loss)(ts.params, ts.critic_params, batch)
+    g0 = jax.grad(agent.actor_loss)(
+        ts.params, {"params": {**cp, "v": jax.tree.map(jnp.zeros_like, cp["v"])}}, batch
+    )
+    for l1, l0 in zip(jax.tree.leaves(g), jax.tree.leaves(g0), strict=True):
+        np.testing.assert_allclose(l1, l0, rtol=1e-6, atol=1e-9)
+    with pytest.raises(ConfigError, match="critic_form"):
+        DDPGConfig(**TINY, critic_form="dueling").validate()
+    with pytest.raises(ConfigError, match="advantage_scale"):
+        DDPGConfig(**TINY, advantage_scale=0.0).validate()
+
+
+def test_actor_delay_holds_the_actor_while_the_critic_learns():
+    cfg = DDPGConfig(**{**TINY, "actor_delay": 2})
+    agent = make_train(cfg, ENV, ENV.default_params)
+    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    buf = ts.buffer
+    k1, k2, k3 = jax.random.split(jax.random.PRNGKey(10), 3)
+    buf = replay.add(
+        buf,
+        {
+            "obs": jax.random.uniform(k1, (4, 12)),
+            "u": jax.random.uniform(k2, (4, 2), minval=-1.0, maxval=1.0),
+            "reward": -jax.random.uniform(k3, (4,)),
+            "terminated": jnp.zeros(4, bool),
+            "next_obs": jax.random.uniform(k3, (4, 12)),
+        },
+    )
+    update = jax.jit(agent._update)
+    learner = agent.learner(ts)
+    moved = []
+    for i in range(3):
+        new, _ = update(learner, buf, jax.random.PRNGKey(i))
+        same = lambda a, b: all(  # noqa: E731
+            np.array_equal(x, y)
+            for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+        )
+        assert not same(new[1], learner[1])  # the critic learns every step
+        moved.append(not same(new[0], learner[0]))
+        learner = new
+    assert moved == [False, False, True]  # updates 0 and 1 leave the actor as it was
+    with pytest.raises(ConfigError, match="actor_delay"):
+        DDPGConfig(**TINY, actor_delay=-1).validate()

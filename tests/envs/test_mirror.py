@@ -253,6 +253,24 @@ def test_gated_ddpg_and_dqn_are_symmetric_where_nothing_is_sensed_and_plain_else
             ag.q_value(ts.critic_params, s, u), plain.q_value(ts.critic_params, s, u), rtol=1e-6
         )
     assert abs(float(ag.greedy_action(ts.params, _sensed(straight, 3))[1])) > 1e-4
+    # The advantage critic (V and A) is symmetrized the same way.
+    adv = make_ddpg(
+        DDPGConfig(mirror=True, mirror_gate=True, critic_form="advantage", **nets), env, p
+    )
+    ats = adv.init(jax.random.PRNGKey(0))
+    ref = jnp.flip(u, axis=0)
+    qa = adv.q_value(ats.critic_params, obs, u, ref)
+    qm = adv.q_value(ats.critic_params, m.obs(obs), m.action(u), m.action(ref))
+    np.testing.assert_allclose(qm, qa, rtol=1e-5)
+    np.testing.assert_allclose(
+        adv.state_value(ats.critic_params, m.obs(obs)),
+        adv.state_value(ats.critic_params, obs),
+        rtol=1e-5,
+    )
+    s = _sensed(obs, 3)
+    assert not np.allclose(
+        adv.state_value(ats.critic_params, s), adv.state_value(ats.critic_params, m.obs(s))
+    )
 
     denv = PositionEnv(obstacles=True)
     dq = make_dqn(DQNConfig(mirror=True, mirror_gate=True, hidden=(16,)), denv, p)

@@ -46,6 +46,17 @@ lines through the start, a mirror-symmetric actor facing one sees a mirror-symme
 observation and must drive straight at it (measured before that refusal, 4 seeds: 15 of
 32 targets reached either way, mostly stopped in front of an obstacle).
 
+Sensor-gated mirror symmetry (``mirror_gate=True`` with ``mirror=True``; on in the study's
+obstacle arena). Where all eight IR sensors read 0 the networks are the symmetric averages
+above, elsewhere the plain networks (``Env.mirror_unsensed``, ``Mirror.gate``), so the
+heading comes right in the open and the robot is free to pick a side once it senses an
+obstacle. It is a prior, not a symmetry of that arena: what lies beyond the 0.2 m range is
+not mirrored, but the observation does not show it either. Measured with the study's other
+obstacle-arena settings (n = 4), test targets: 8 seeds (0-7) 51 of 64 reached against 52 of
+64 plain (greedy success on training targets 81.1 % against 87.5 %); per target, the two
+unobstructed ones straight ahead and at 315 degrees 18.08 and 18.23 s (every seed 18.05-18.30
+s) against 18.90 and 19.19 s plain (4 seeds), DQN 18.25 and 18.40 s (4 seeds).
+
 n-step targets (``n_step``, default 1; 4 in ``rovernav reproduce position-control``'s
 obstacle arena). The critic's target sums ``n`` rewards of the stored trajectory before it
 bootstraps (``replay.n_step``; cut at the episode's end, uncorrected for the exploration
@@ -64,6 +75,18 @@ seed 4-8 of 8, 87.5 %), n = 8 20 (66.8 %; one seed stands at the start for every
 three of 8 seeds with ``--seeds 8``), n = 20 11 (23.8 %); gamma 0.995 with n = 1: 12
 (54.9 %). In the free arena n = 4 is no gain (mirror-symmetric networks, 32 of 32 at 19.39 s per
 target against 19.09 s with n = 1), so the study keeps n = 1 there.
+
+Advantage updating (``critic_form = "advantage"``, off by default and in the study; with
+``actor_delay``). ``Q(s, u) = V(s) + c (A(s, u) - A(s, mu(s)))`` with separate ``V`` and
+``A`` networks (Baird 1994; Tallec, Blier and Ollivier 2019, who show a plain ``Q`` loses
+its action dependence as the control period shrinks, the flatness above). Measured in the
+obstacle arena with the study's other settings (n = 4), test targets of 4 seeds (0-3):
+from the start, 3 of 4 seeds stand still from the first learning chunk (with c = 1 and
+with c = 0.05 alike; the fourth reached 8 of 8 with c = 1, 18.40 s straight ahead); with
+``actor_delay = 100000`` (the critic alone for the first quarter of the updates) 29 of 32
+(greedy success 91.7 %), but with 8 seeds 47 of 64 (74.7 %; seed 5 stands), against 52 of
+64 (87.5 %) plain, and with 50,000 one of 4 seeds wanders at a crawl. So the study does not
+use it.
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
@@ -142,6 +165,17 @@ class DDPGConfig(ChunkedBudget):
     """Index of the critic's hidden layer whose input gets the action concatenated: 0 joins
     it to the observation at the input (Stable-Baselines3), 1 after the first layer
     (Lillicrap et al. and the authors)."""
+    critic_form: Literal["q", "advantage"] = "q"
+    """``"q"``: one network ``Q(s, u)`` (DDPG). ``"advantage"``: advantage updating (Baird
+    1994; Tallec, Blier and Ollivier 2019's DAU), ``Q(s, u) = V(s) + c (A(s, u) - A(s,
+    mu(s)))`` with separate ``V`` and ``A`` networks (each ``critic_hidden`` wide) and ``c
+    = advantage_scale``: the action's effect gets a network of its own at its own scale
+    instead of being a hair on a large ``Q``. The target bootstraps from ``V'(s')``; the
+    actor climbs ``A(s, mu(s))``."""
+    advantage_scale: float = 1.0
+    """``c`` of ``critic_form = "advantage"``; with Adam it sets the size of ``A``'s outputs,
+    not its step size (Tallec et al. take the control period, here 0.05: measured no
+    different, see the module doc)."""
     squash: tuple[str, ...] = ()
     """Per action dimension 'sigmoid' or 'tanh'; empty: sigmoid where the action space's
     lower bound is 0 (v in [0, v_max]), tanh elsewhere (w in [-w_max, w_max])."""
@@ -181,6 +215,9 @@ class DDPGConfig(ChunkedBudget):
     ou_dt: float = 1e-2
     """OU time step (authors: keras-rl's 0.01): per step the process moves by
     ``theta (0 - x) dt + sigma sqrt(dt) N(0, 1)``, stationary std ``sigma / sqrt(2 theta)``."""
+    actor_delay: int = 0
+    """Gradient steps in which only the critic learns before the actor's first update (0:
+    both from the start)."""
     learning_starts: int = 10_000
     """Environment steps collected before the first gradient step (authors: 10,000)."""
     train_freq: int = 1
@@ -214,12 +251,14 @@ class DDPGConfig(ChunkedBudget):
                 "action_repeat",
                 "n_step",
             ),
-            nonnegative=("gradient_steps", "learning_starts", "scene_bank"),
+            nonnegative=("gradient_steps", "learning_starts", "scene_bank", "actor_delay"),
             discount=("gamma", "tau"),
         )
         if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
             raise ConfigError(f"n_step must be an integer, got {self.n_step!r}")
-        for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt"):
+        if self.critic_form not in ("q", "advantage"):
+            raise ConfigError(f"critic_form must be 'q' or 'advantage', got {self.critic_form!r}")
+        for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt", "advantage_scale"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be finite and > 0, got {value}")
@@ -301,6 +340,41 @@ class Critic(nn.Module):
         return nn.Dense(1, kernel_init=init, bias_init=init)(x)[..., 0]
 
 
+class Value(nn.Module):
+    """``V(s)``: ReLU MLP to one unit."""
+
+    hidden: Sequence[int]
+    final_init: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        x = obs.astype(jnp.float32)
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h)(x))
+        init = _uniform(self.final_init)
+        return nn.Dense(1, kernel_init=init, bias_init=init)(x)[..., 0]
+
+
+class AdvantageCritic(nn.Module):
+    """``Q(s, u) = V(s) + scale (A(s, u) - A(s, u_ref))`` (``critic_form = "advantage"``):
+    ``u_ref`` is the actor's action, so ``Q(s, mu(s)) = V(s)`` exactly."""
+
+    hidden: Sequence[int]
+    action_layer: int
+    final_init: float
+    scale: float
+
+    def setup(self):
+        self.v = Value(self.hidden, self.final_init)
+        self.a = Critic(self.hidden, self.action_layer, self.final_init)
+
+    def __call__(self, obs: jax.Array, u: jax.Array, u_ref: jax.Array) -> jax.Array:
+        return self.v(obs) + self.scale * (self.a(obs, u) - self.a(obs, u_ref))
+
+    def value(self, obs: jax.Array) -> jax.Array:
+        return self.v(obs)
+
+
 @struct.dataclass
 class DDPGState:
     params: Any  # actor parameters (what the greedy evaluation acts with)
@@ -364,9 +438,18 @@ class DDPG:
         self.actor = Actor(
             tuple(config.actor_hidden), self.squash, config.final_init, config.action_margin
         )
-        self.critic = Critic(
-            tuple(config.critic_hidden), config.critic_action_layer, config.final_init
-        )
+        self.advantage = config.critic_form == "advantage"
+        if self.advantage:
+            self.critic = AdvantageCritic(
+                tuple(config.critic_hidden),
+                config.critic_action_layer,
+                config.final_init,
+                config.advantage_scale,
+            )
+        else:
+            self.critic = Critic(
+                tuple(config.critic_hidden), config.critic_action_layer, config.final_init
+            )
         self.actor_tx = clipped_adam(config.actor_lr, config.max_grad_norm)
         self.critic_tx = clipped_adam(config.critic_lr, config.max_grad_norm)
         held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
@@ -398,15 +481,30 @@ class DDPG:
             self.mirror.holds(obs) if self.mirror.gate else None,
         )
 
-    def q_value(self, params, obs: jax.Array, u: jax.Array) -> jax.Array:
-        """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``)."""
+    def q_value(self, params, obs: jax.Array, u: jax.Array, u_ref=None) -> jax.Array:
+        """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``).
+
+        ``critic_form = "advantage"``: ``u_ref`` is the actor's action at ``obs`` (the
+        advantage's zero); left out, it is taken as ``u`` (so the result is ``V(s)``)."""
         x = self.net_input(obs)
+        args = (u,) if not self.advantage else (u, u if u_ref is None else u_ref)
         if self.mirror is None:
-            return self.critic.apply(params, x, u)
+            return self.critic.apply(params, x, *args)
         mx = self.net_input(self.mirror.obs(obs))
-        critic = lambda z, a: self.critic.apply(params, z, a)  # noqa: E731
+        critic = lambda z, *a: self.critic.apply(params, z, *a)  # noqa: E731
         holds = self.mirror.holds(obs) if self.mirror.gate else None
-        return symmetrized(critic, (x, u), (mx, self.mirror.action(u)), holds=holds)
+        images = tuple(self.mirror.action(a) for a in args)
+        return symmetrized(critic, (x, *args), (mx, *images), holds=holds)
+
+    def state_value(self, params, obs: jax.Array) -> jax.Array:
+        """``V(s)`` of the advantage critic (mirror-symmetrized as ``q_value``)."""
+        x = self.net_input(obs)
+        value = lambda z: self.critic.apply(params, z, method=AdvantageCritic.value)  # noqa: E731
+        if self.mirror is None:
+            return value(x)
+        mx = self.net_input(self.mirror.obs(obs))
+        holds = self.mirror.holds(obs) if self.mirror.gate else None
+        return symmetrized(value, (x,), (mx,), holds=holds)
 
     def greedy_action(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in env units, no noise."""
@@ -420,7 +518,7 @@ class DDPG:
         one = self.net_input(obs[0])
         u0 = jnp.zeros(self.act_dim, jnp.float32)
         actor = self.actor.init(k_actor, one)
-        critic = self.critic.init(k_critic, one, u0)
+        critic = self.critic.init(k_critic, one, *((u0, u0) if self.advantage else (u0,)))
         example = {
             "obs": obs,
             "u": jnp.zeros((n, self.act_dim), jnp.float32),
@@ -492,18 +590,25 @@ class DDPG:
     # -- learning -----------------------------------------------------------------
     def critic_loss(self, critic, target_actor, target_critic, batch) -> jax.Array:
         nobs = batch["next_obs"]
-        q_next = self.q_value(target_critic, nobs, self.actor_u(target_actor, nobs))
+        if self.advantage:  # Q'(s', mu'(s')) = V'(s') whatever the target actor
+            q_next = self.state_value(target_critic, nobs)
+        else:
+            q_next = self.q_value(target_critic, nobs, self.actor_u(target_actor, nobs))
         if "discount" in batch:  # n-step: the sum's own bootstrap discount
             discount = batch["discount"]
         else:
             discount = self.gamma * (1.0 - batch["terminated"].astype(jnp.float32))
         y = jax.lax.stop_gradient(batch["reward"] + discount * q_next)
-        q = self.q_value(critic, batch["obs"], batch["u"])
+        q = self.q_value(critic, batch["obs"], batch["u"], batch.get("u_ref"))
         return jnp.mean((q - y) ** 2)
 
     def actor_loss(self, actor, critic, batch) -> jax.Array:
         obs = batch["obs"]
-        return -jnp.mean(self.q_value(critic, obs, self.actor_u(actor, obs)))
+        u = self.actor_u(actor, obs)
+        # Advantage form: Q(s, mu(s)) = V(s) + c (A(s, mu) - A(s, [mu])), [.] held fixed,
+        # so the actor's gradient is c dA/du at u = mu(s).
+        ref = jax.lax.stop_gradient(u) if self.advantage else None
+        return -jnp.mean(self.q_value(critic, obs, u, ref))
 
     @staticmethod
     def learner(ts) -> tuple:
@@ -528,12 +633,20 @@ class DDPG:
             ret, discount, last = replay.n_step(buffer, rows, cols, self.cfg.n_step, self.gamma)
             nobs = replay.take(buffer.data["next_obs"], last, cols)
             batch = {**batch, "reward": ret, "discount": discount, "next_obs": nobs}
+        if self.advantage:  # the advantage's zero: the actor's action before this step
+            batch = {**batch, "u_ref": self.actor_u(actor, batch["obs"])}
         c_loss, c_grads = jax.value_and_grad(self.critic_loss)(critic, t_actor, t_critic, batch)
         c_upd, c_opt = self.critic_tx.update(c_grads, c_opt, critic)
         critic = optax.apply_updates(critic, c_upd)
         a_loss, a_grads = jax.value_and_grad(self.actor_loss)(actor, critic, batch)
-        a_upd, a_opt = self.actor_tx.update(a_grads, a_opt, actor)
-        actor = optax.apply_updates(actor, a_upd)
+        a_upd, new_opt = self.actor_tx.update(a_grads, a_opt, actor)
+        new_actor = optax.apply_updates(actor, a_upd)
+        if self.cfg.actor_delay > 0:  # the critic learns alone for the first updates
+            go = updates >= self.cfg.actor_delay
+            new_actor, new_opt = jax.tree.map(
+                lambda a, b: jnp.where(go, a, b), (new_actor, new_opt), (actor, a_opt)
+            )
+        actor, a_opt = new_actor, new_opt
         tau = self.cfg.tau
         t_actor = optax.incremental_update(actor, t_actor, tau)
         t_critic = optax.incremental_update(critic, t_critic, tau)
