@@ -346,10 +346,16 @@ def test_each_arena_is_driven_by_its_own_policy():
     res = pc.run_by_arena(env, params, four, [straight, turn], jax.numpy.ones((4, 1)), 2)
     np.testing.assert_array_equal(res["xy"][2], alone[0]["xy"][0])
     np.testing.assert_array_equal(res["xy"][3], alone[1]["xy"][1])
-    # The study gives DDPG mirror-symmetric networks in the free arena only.
-    cfg = {(c.agent, c.table): c.agent_config.get("mirror", False) for c in pc.cells(2, False)}
-    assert cfg[("ddpg", "free")] and not cfg[("ddpg", "obstacles")]
+    # The study gives DDPG mirror-symmetric networks in the free arena, and in the obstacle
+    # arena ones gated on the IR ring; DQN plain networks.
+    cells = pc.cells(2, False)
+    cfg = {(c.agent, c.table): c.agent_config.get("mirror", False) for c in cells}
+    gate = {(c.agent, c.table): c.agent_config.get("mirror_gate", False) for c in cells}
+    assert cfg[("ddpg", "free")] and not gate[("ddpg", "free")]
+    assert cfg[("ddpg", "obstacles")] and gate[("ddpg", "obstacles")]
     assert not cfg[("dqn-khepera", "free")] and not cfg[("dqn-khepera", "obstacles")]
+    line = pc.budget_line(False)
+    assert "DDPG in the free arena, DDPG in the obstacle arena (where the IR ring" in line
     # ... and 4-step critic targets in the obstacle arena only.
     n = {(c.agent, c.table): c.agent_config.get("n_step", 1) for c in pc.cells(2, False)}
     assert n[("ddpg", "obstacles")] == 4 and n[("ddpg", "free")] == 1

@@ -198,12 +198,13 @@ FULL: dict[str, dict[str, Any]] = {
         "action_margin": 0.25,
     },
 }
-#: Settings of one arena only: DDPG's mirror-symmetric networks in the free arena (the
-#: obstacle arena is not mirror-symmetric, and ``PositionEnv.mirror`` says so) and its
-#: 4-step critic targets in the obstacle arena (``agents/ddpg.py``: n = 4 is no gain free).
+#: Settings of one arena only: DDPG's mirror-symmetric networks in the free arena; in the
+#: obstacle arena (not mirror-symmetric, as ``PositionEnv.mirror`` says) networks that are
+#: mirror-symmetric only where the IR ring senses nothing (``mirror_gate``) and 4-step
+#: critic targets (``agents/ddpg.py``: n = 4 is no gain free).
 ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
     ("ddpg", "free"): {"mirror": True},
-    ("ddpg", "obstacles"): {"n_step": 4},
+    ("ddpg", "obstacles"): {"n_step": 4, "mirror": True, "mirror_gate": True},
 }
 QUICK_COMMON = {
     "total_steps": 16_000,
@@ -1102,7 +1103,10 @@ def budget_line(quick: bool) -> str:
     where = {"free": "the free arena", "obstacles": "the obstacle arena"}
     study_cells = cells(1, quick)
     mirrored = ", ".join(
-        f"{label[c.agent]} in {where[c.table]}" for c in study_cells if c.agent_config.get("mirror")
+        f"{label[c.agent]} in {where[c.table]}"
+        + (" (where the IR ring senses nothing)" if c.agent_config.get("mirror_gate") else "")
+        for c in study_cells
+        if c.agent_config.get("mirror")
     )
     n_step = ", ".join(
         f"{label[c.agent]} {c.agent_config['n_step']} in {where[c.table]}"
