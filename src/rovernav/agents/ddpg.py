@@ -294,6 +294,17 @@ def _uniform(scale: float):
     return init
 
 
+def _mlp(x: jax.Array, hidden: Sequence[int], out: int, final_init: float) -> jax.Array:
+    """ReLU layers of widths ``hidden`` then a linear layer of ``out`` units with the
+    uniform final init; called inside a module's ``nn.compact`` method (its layers are
+    that module's ``Dense_0``, ``Dense_1``, ...)."""
+    x = x.astype(jnp.float32)
+    for h in hidden:
+        x = nn.relu(nn.Dense(h)(x))
+    init = _uniform(final_init)
+    return nn.Dense(out, kernel_init=init, bias_init=init)(x)
+
+
 class Actor(nn.Module):
     """ReLU MLP to one unit per action dimension, squashed into ``[-1, 1]``."""
 
@@ -304,11 +315,7 @@ class Actor(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        x = x.astype(jnp.float32)
-        for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
-        init = _uniform(self.final_init)
-        z = nn.Dense(len(self.squash), kernel_init=init, bias_init=init)(x)
+        z = _mlp(x, self.hidden, len(self.squash), self.final_init)
         # 2 sigmoid(z) - 1 maps to [-1, 1] like tanh; after the affine map to the box it is
         # exactly v_max sigmoid(z) on [0, v_max].
         sig = jnp.asarray([s == "sigmoid" for s in self.squash])
@@ -348,11 +355,7 @@ class Value(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        x = obs.astype(jnp.float32)
-        for h in self.hidden:
-            x = nn.relu(nn.Dense(h)(x))
-        init = _uniform(self.final_init)
-        return nn.Dense(1, kernel_init=init, bias_init=init)(x)[..., 0]
+        return _mlp(obs, self.hidden, 1, self.final_init)[..., 0]
 
 
 class AdvantageCritic(nn.Module):
