@@ -154,6 +154,22 @@ BAD = [
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
     (["train", ENV, "dqn", "--set", "mirror=true"], "needs a mirror-symmetric env"),
     (["train", "rovernav/KheperaPositionContinuous-v0", "ddpg", "--set", "n_step=0"], "n_step"),
+    (
+        [
+            "train",
+            "rovernav/KheperaPositionContinuous-Obstacles-v0",
+            "ddpg",
+            "--set",
+            "mirror=true",
+        ],
+        "mirror_gate=true asks for",
+    ),
+    (["train", ENV, "dqn", "--set", "mirror=true", "mirror_gate=true"], "sensor-gated reflection"),
+    (["train", "rovernav/KheperaPosition-v0", "dqn", "--set", "mirror_gate=true"], "needs mirror"),
+    (
+        ["train", "rovernav/KheperaPositionContinuous-v0", "ddpg", "--set", "critic_form=v"],
+        "critic",
+    ),
     (["train", "rovernav/KheperaPositionContinuous-v0", "dqn-khepera"], "discrete action space"),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),
