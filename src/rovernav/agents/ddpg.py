@@ -53,9 +53,11 @@ heading comes right in the open and the robot is free to pick a side once it sen
 obstacle. It is a prior, not a symmetry of that arena: what lies beyond the 0.2 m range is
 not mirrored, but the observation does not show it either. Measured with the study's other
 obstacle-arena settings (n = 4), test targets: 8 seeds (0-7) 51 of 64 reached against 52 of
-64 plain (greedy success on training targets 81.1 % against 87.5 %); per target, the two
-unobstructed ones straight ahead and at 315 degrees 18.08 and 18.23 s (every seed 18.05-18.30
-s) against 18.90 and 19.19 s plain (4 seeds), DQN 18.25 and 18.40 s (4 seeds).
+64 plain (greedy success on training targets 81.1 % against 87.5 %); per target, on seeds
+0-3, the two unobstructed ones straight ahead and at 315 degrees 18.10 and 18.23 s against
+18.90 and 19.19 s plain and DQN's 18.25 and 18.40 s (its study settings); ``results/pc18``
+(10 seeds): 62 of 80 against 63 of 80 in ``results/pc17``, faster than DQN on 3 of the 7
+targets both reached against none.
 
 n-step targets (``n_step``, default 1; 4 in ``rovernav reproduce position-control``'s
 obstacle arena). The critic's target sums ``n`` rewards of the stored trajectory before it

@@ -104,6 +104,12 @@ test-target lines through the start, and facing one a mirror-symmetric policy se
 mirror-symmetric observation, so DDPG's must drive straight and DQN's scores both turns
 alike (its ``argmax`` then always turns right). In the free arena the same option for DQN
 gave 32 of 32 at 19.52 s against 19.48 s without, so DQN stays plain.
+In the obstacle arena DDPG's networks are mirror-symmetric only where the IR ring senses
+nothing (``mirror_gate = True``, ``Env.mirror_unsensed``; plain wherever something is
+sensed, so the robot can pick a side): measured, this study's other settings (n = 4), 8
+seeds (0-7): 51 of 64 test targets against 52 of 64 without; on seeds 0-3 straight ahead
+18.10 s against 18.90 s (DQN 18.25 s) and at 315 degrees 18.23 against 19.19 s (DQN
+18.40 s).
 In the obstacle arena DDPG's critic targets sum 4 rewards before they bootstrap
 (``ARENA_SETTINGS``, ``n_step = 4``; ``agents/ddpg.py`` says why and gives the sweep): the
 one-step DDPG stopped in front of the obstacles (its critic flat in the action there).
