@@ -88,7 +88,9 @@ with c = 0.05 alike; the fourth reached 8 of 8 with c = 1, 18.40 s straight ahea
 ``actor_delay = 100000`` (the critic alone for the first quarter of the updates) 29 of 32
 (greedy success 91.7 %), but with 8 seeds 47 of 64 (74.7 %; seed 5 stands), against 52 of
 64 (87.5 %) plain, and with 50,000 one of 4 seeds wanders at a crawl. So the study does not
-use it.
+use it. ``actor_delay = 100000`` with the plain critic in the free arena (mirror-symmetric,
+8 seeds): seed 6, which parks at v = 0 in ``results/pc18``, learns, but seeds 0 and 4 fail
+(53 of 64 test targets against pc18's 56 of 64 on seeds 0-7).
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
