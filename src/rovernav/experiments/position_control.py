@@ -109,8 +109,11 @@ nothing (``mirror_gate = True``, ``Env.mirror_unsensed``; plain wherever somethi
 sensed, so the robot can pick a side): measured, this study's other settings (n = 4), 8
 seeds (0-7): 51 of 64 test targets against 52 of 64 without; on seeds 0-3 straight ahead
 18.10 s against 18.90 s (DQN 18.25 s) and at 315 degrees 18.23 against 19.19 s (DQN
-18.40 s). With n = 6 instead of 4 (4 seeds): 13 of 32 (one seed stands still). The same
-gated option for DQN (4 seeds): 22 of 32 either way, so DQN stays plain.
+18.40 s). With n = 6 instead of 4 (4 seeds): 13 of 32 (one seed stands still). Gated on
+the three front sensors only (45, 0 and -45 degrees; a scratch edit of the gate, 8 seeds):
+52 of 64, but slower in the open (straight ahead 18.86 s, three seeds 18.9-21.5 s) and 5
+of 8 at 90 degrees, so the gate takes the whole ring. The same gated option for DQN (4
+seeds): 22 of 32 either way, so DQN stays plain.
 In the obstacle arena DDPG's critic targets sum 4 rewards before they bootstrap
 (``ARENA_SETTINGS``, ``n_step = 4``; ``agents/ddpg.py`` says why and gives the sweep): the
 one-step DDPG stopped in front of the obstacles (its critic flat in the action there).
