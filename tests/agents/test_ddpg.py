@@ -374,13 +374,14 @@ def test_actor_delay_holds_the_actor_while_the_critic_learns():
     )
     update = jax.jit(agent._update)
     learner = agent.learner(ts)
+
+    def same(a, b):
+        pairs = zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+        return all(np.array_equal(x, y) for x, y in pairs)
+
     moved = []
     for i in range(3):
         new, _ = update(learner, buf, jax.random.PRNGKey(i))
-        same = lambda a, b: all(  # noqa: E731
-            np.array_equal(x, y)
-            for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
-        )
         assert not same(new[1], learner[1])  # the critic learns every step
         moved.append(not same(new[0], learner[0]))
         learner = new

@@ -135,7 +135,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
-from rovernav.agents.common.mirror import env_mirror, symmetrized
+from rovernav.agents.common.mirror import config_mirror, mirrored_apply
 from rovernav.agents.common.networks import clipped_adam
 from rovernav.envs.core import Box
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -428,11 +428,7 @@ class DDPG:
         self.squash = tuple(squash)
         self.act_low = jnp.asarray(low, jnp.float32)
         self.act_high = jnp.asarray(high, jnp.float32)
-        if config.mirror_gate and not config.mirror:
-            raise ConfigError("mirror_gate=true needs mirror=true")
-        self.mirror = (
-            env_mirror(env, env_params, space, config.mirror_gate) if config.mirror else None
-        )
+        self.mirror = config_mirror(env, env_params, config.mirror, config.mirror_gate, space)
 
         obs_space = env.observation_space(env_params)
         olo = np.broadcast_to(np.asarray(obs_space.low, np.float64), obs_space.shape).reshape(-1)
@@ -476,42 +472,24 @@ class DDPG:
 
     def actor_u(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in [-1, 1] (with ``mirror``: averaged with its image's)."""
-        x = self.net_input(obs)
-        if self.mirror is None:
-            return self.actor.apply(params, x)
-        mx = self.net_input(self.mirror.obs(obs))
-        return symmetrized(
-            lambda z: self.actor.apply(params, z),
-            (x,),
-            (mx,),
-            self.mirror.action,
-            self.mirror.holds(obs) if self.mirror.gate else None,
-        )
+        actor = lambda z: self.actor.apply(params, z)  # noqa: E731
+        return mirrored_apply(self.mirror, actor, self.net_input, obs, out="action")
 
     def q_value(self, params, obs: jax.Array, u: jax.Array, u_ref=None) -> jax.Array:
         """The critic's ``Q(s, u)`` (with ``mirror``: averaged with ``Q(M s, A u)``).
 
         ``critic_form = "advantage"``: ``u_ref`` is the actor's action at ``obs`` (the
-        advantage's zero); left out, it is taken as ``u`` (so the result is ``V(s)``)."""
-        x = self.net_input(obs)
-        args = (u,) if not self.advantage else (u, u if u_ref is None else u_ref)
-        if self.mirror is None:
-            return self.critic.apply(params, x, *args)
-        mx = self.net_input(self.mirror.obs(obs))
+        advantage's zero); left out, it is taken as ``u``, so the result is ``V(s)``."""
+        if self.advantage and u_ref is None:
+            return self.state_value(params, obs)
         critic = lambda z, *a: self.critic.apply(params, z, *a)  # noqa: E731
-        holds = self.mirror.holds(obs) if self.mirror.gate else None
-        images = tuple(self.mirror.action(a) for a in args)
-        return symmetrized(critic, (x, *args), (mx, *images), holds=holds)
+        acts = (u, u_ref) if self.advantage else (u,)
+        return mirrored_apply(self.mirror, critic, self.net_input, obs, acts)
 
     def state_value(self, params, obs: jax.Array) -> jax.Array:
         """``V(s)`` of the advantage critic (mirror-symmetrized as ``q_value``)."""
-        x = self.net_input(obs)
         value = lambda z: self.critic.apply(params, z, method=AdvantageCritic.value)  # noqa: E731
-        if self.mirror is None:
-            return value(x)
-        mx = self.net_input(self.mirror.obs(obs))
-        holds = self.mirror.holds(obs) if self.mirror.gate else None
-        return symmetrized(value, (x,), (mx,), holds=holds)
+        return mirrored_apply(self.mirror, value, self.net_input, obs)
 
     def greedy_action(self, params, obs: jax.Array) -> jax.Array:
         """The actor's action in env units, no noise."""

@@ -36,7 +36,7 @@ from rovernav.agents.common.config import (
     held_env,
 )
 from rovernav.agents.common.episodes import curve_counts, episode_stats
-from rovernav.agents.common.mirror import env_mirror, symmetrized
+from rovernav.agents.common.mirror import config_mirror, mirrored_apply
 from rovernav.agents.common.networks import MLP, clipped_adam
 from rovernav.envs.core import Dict, Discrete
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -179,13 +179,9 @@ class DQN:
                 f"{type(space).__name__} (use an id without 'Continuous', or ddpg)"
             )
         self.n_actions = space.n
-        self.mirror = None
-        if config.mirror_gate and not config.mirror:
-            raise ConfigError("mirror_gate=true needs mirror=true")
-        if config.mirror:
-            self.mirror = env_mirror(env, env_params, gated=config.mirror_gate)
-            if self.goal_env:  # a Mirror permutes a flat observation vector
-                raise ConfigError("mirror=true needs an env with flat (Box) observations")
+        self.mirror = config_mirror(env, env_params, config.mirror, config.mirror_gate)
+        if self.mirror is not None and self.goal_env:  # a Mirror permutes a flat vector
+            raise ConfigError("mirror=true needs an env with flat (Box) observations")
         self.net = MLP(tuple(config.hidden), self.n_actions, config.compute_dtype)
         self.tx = clipped_adam(config.lr, config.max_grad_norm)
         held, self.gamma = held_env(env, env_params, config.action_repeat, config.gamma)
@@ -204,13 +200,8 @@ class DQN:
         return jnp.asarray(obs, jnp.float32)
 
     def q_values(self, params, obs):
-        if self.mirror is None:
-            return self.net.apply(params, self.net_input(obs))
-        x, mx = self.net_input(obs), self.net_input(self.mirror.obs(obs))
-        holds = self.mirror.holds(obs) if self.mirror.gate else None
-        return symmetrized(
-            lambda z: self.net.apply(params, z), (x,), (mx,), self.mirror.q_row, holds
-        )
+        net = lambda z: self.net.apply(params, z)  # noqa: E731
+        return mirrored_apply(self.mirror, net, self.net_input, obs, out="q_row")
 
     def greedy_action(self, params, obs):
         return jnp.argmax(self.q_values(params, obs), axis=-1).astype(jnp.int32)

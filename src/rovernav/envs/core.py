@@ -138,8 +138,7 @@ class Mirror:
         x = jnp.asarray(x)
         if not self.gate:
             return jnp.ones(x.shape[:-1], jnp.float32)
-        sensed = jnp.any(x[..., jnp.asarray(self.gate)] != 0, axis=-1)
-        return jnp.where(sensed, 0.0, 1.0).astype(jnp.float32)
+        return jnp.all(x[..., jnp.asarray(self.gate)] == 0, axis=-1).astype(jnp.float32)
 
     def obs(self, x: jax.Array) -> jax.Array:
         x = jnp.asarray(x)

@@ -59,6 +59,36 @@ def env_mirror(env, env_params, space=None, gated: bool = False) -> Mirror:
     return m
 
 
+def config_mirror(env, env_params, mirror: bool, gate: bool, space=None) -> Mirror | None:
+    """The reflection an agent's ``mirror`` / ``mirror_gate`` options ask for (``env_mirror``),
+    or None without ``mirror``; ``mirror_gate`` alone is refused."""
+    if gate and not mirror:
+        raise ConfigError("mirror_gate=true needs mirror=true")
+    return env_mirror(env, env_params, space, gate) if mirror else None
+
+
+def mirrored_apply(
+    m: Mirror | None,
+    apply: Callable[..., jax.Array],
+    net_input: Callable[[jax.Array], jax.Array],
+    obs: jax.Array,
+    actions: tuple[jax.Array, ...] = (),
+    out: str | None = None,
+) -> jax.Array:
+    """``apply(net_input(obs), *actions)``, made symmetric under ``m`` (``symmetrized``; the
+    plain call when ``m`` is None): the image's observation is ``m.obs(obs)``, its actions
+    ``m.action(a)``, its output mapped back by the ``Mirror`` method named ``out``
+    (``"action"``, ``"q_row"``; None: invariant), and a gated ``m`` holds only where
+    ``m.holds(obs)``."""
+    x = net_input(obs)
+    if m is None:
+        return apply(x, *actions)
+    images = (net_input(m.obs(obs)), *(m.action(a) for a in actions))
+    out_map = getattr(m, out) if out else (lambda y: y)
+    holds = m.holds(obs) if m.gate else None
+    return symmetrized(apply, (x, *actions), images, out_map, holds)
+
+
 def symmetrized(
     apply: Callable[..., jax.Array],
     args: tuple[jax.Array, ...],
