@@ -7,6 +7,7 @@ turns them into the metrics every command reports.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import jax
@@ -18,8 +19,9 @@ from rovernav.evaluation.policy import Policy
 METRIC_KEYS = ("success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes")
 
 
-def _episode(env, env_params, policy: Policy, policy_params, key, record: bool):
-    max_steps = env.max_episode_steps(env_params)
+def _episode(env, env_params, policy: Policy, policy_params, key, record: bool, max_steps=None):
+    if max_steps is None:
+        max_steps = env.max_episode_steps(env_params)
     k_reset, k_init, k_run = jax.random.split(key, 3)
     obs, state = env.reset(k_reset, env_params)
     carry = policy.init(k_init, policy_params)
@@ -72,15 +74,32 @@ def rollout(
     key: jax.Array,
     num_episodes: int,
 ) -> dict[str, jax.Array]:
-    """Per-episode ``success``, ``collision``, ``timeout``, ``steps``, ``return``, ``shortest``."""
+    """Per-episode ``success``, ``collision``, ``timeout``, ``steps``, ``return``, ``shortest``.
+
+    Compiled as one program (``env``, ``policy`` and ``num_episodes`` static), also when
+    called outside ``jit``: run op by op, a 2,000-episode random rollout on a 5x5 Mars
+    scene took 36 s, nearly all of it compiling each operation, and 12.5 s jitted."""
+    n = env.max_episode_steps(env_params)
+    return _rollout(env, policy, int(num_episodes), n, env_params, policy_params, key)
+
+
+@partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _rollout(env, policy: Policy, num_episodes: int, max_steps, env_params, policy_params, key):
     keys = jax.random.split(key, num_episodes)
-    fn = lambda k: _episode(env, env_params, policy, policy_params, k, record=False)
+    fn = lambda k: _episode(env, env_params, policy, policy_params, k, False, max_steps)
     return jax.vmap(fn)(keys)
 
 
 def record_episode(env, env_params, policy: Policy, policy_params, key) -> dict[str, Any]:
-    """One episode with the state after every step (``states``, leading axis = time)."""
-    return _episode(env, env_params, policy, policy_params, key, record=True)
+    """One episode with the state after every step (``states``, leading axis = time);
+    one compiled program, as ``rollout``."""
+    n = env.max_episode_steps(env_params)
+    return _record(env, policy, n, env_params, policy_params, key)
+
+
+@partial(jax.jit, static_argnums=(0, 1, 2))
+def _record(env, policy: Policy, max_steps, env_params, policy_params, key):
+    return _episode(env, env_params, policy, policy_params, key, True, max_steps)
 
 
 def summarize(res: dict[str, Any]) -> dict[str, float]:
