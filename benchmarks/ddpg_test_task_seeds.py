@@ -2,14 +2,15 @@
 
 The task of ``tests/agents/test_ddpg.py::test_ddpg_learns_to_reach_targets_without_obstacles``
 (targets 0.3 m away, 15 s limit, 64-64 networks; read from that file, so the two cannot
-drift apart), with ``--steps`` and ``--margin`` in place of its budget and action margin,
-trained for ``--seeds`` vmapped seeds;
+drift apart), with ``--steps`` and ``--margin`` in place of its budget and action margin, and
+``--mirror``, ``--n-step`` and ``--critic-form`` for the test's variants, trained for
+``--seeds`` vmapped seeds;
 a seed falls short when its greedy policy reaches fewer than 80 % of 200 targets (the
 test's line). Floating-point results differ between CPUs, so a test budget that holds on
 one machine can fail on another; this is the measurement behind the test's budget.
 
 Run: ``.venv/bin/python benchmarks/ddpg_test_task_seeds.py --seeds 16 --steps 96000
---margin 0.25``
+--margin 0.25`` (a variant: ``... --mirror --n-step 4``)
 """
 
 from __future__ import annotations
@@ -34,11 +35,15 @@ def main():
     ap.add_argument("--seeds", type=int, default=16)
     ap.add_argument("--steps", type=int, default=96_000)
     ap.add_argument("--margin", type=float, default=0.25, help="DDPGConfig.action_margin")
+    ap.add_argument("--mirror", action="store_true", help="DDPGConfig.mirror")
+    ap.add_argument("--n-step", type=int, default=1, help="DDPGConfig.n_step")
+    ap.add_argument("--critic-form", default="q", choices=("q", "advantage"))
     a = ap.parse_args()
     env = PositionEnv(continuous=True)
     params = env.make_params(**LEARNING_TASK_ENV)
     budget = {"total_steps": a.steps, "buffer_size": a.steps, "action_margin": a.margin}
-    cfg = DDPGConfig(**{**LEARNING_TASK, **budget, "chunk_steps": 16_000})
+    variant = {"mirror": a.mirror, "n_step": a.n_step, "critic_form": a.critic_form}
+    cfg = DDPGConfig(**{**LEARNING_TASK, **budget, **variant, "chunk_steps": 16_000})
     agent = make_train(cfg, env, params)
     t = time.perf_counter()
     ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), a.seeds))
@@ -56,7 +61,8 @@ def main():
     print(f"success per seed: {' '.join(f'{s:.2f}' for s in success)}")
     print(
         f"{short} of {a.seeds} seeds short of 80 % ({a.steps:,} steps, action_margin "
-        f"{a.margin:g}; {time.perf_counter() - t:.0f} s; {jax.devices()[0].device_kind})"
+        f"{a.margin:g}, {variant}; {time.perf_counter() - t:.0f} s; "
+        f"{jax.devices()[0].device_kind})"
     )
 
 

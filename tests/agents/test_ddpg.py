@@ -239,15 +239,20 @@ LEARNING_TASK = dict(
 )
 
 
+#: Plain DDPG on two seeds, each option on one (each has its exact unit tests; these check
+#: that it still learns). ``benchmarks/ddpg_test_task_seeds.py`` with ``--mirror``,
+#: ``--n-step 4`` or ``--critic-form advantage`` sizes an option's budget as the plain
+#: one's. Not the mirror and 4-step targets together: on this short task 4 of 8 seeds fell
+#: short that way (AMD EPYC, 96,000 steps), against 0 of 8 with the advantage critic.
 @pytest.mark.parametrize(
-    ("mirror", "n_step", "critic_form"),
-    [(False, 1, "q"), (True, 1, "q"), (False, 4, "q"), (False, 1, "advantage")],
+    ("mirror", "n_step", "critic_form", "seeds"),
+    [(False, 1, "q", 2), (True, 1, "q", 1), (False, 4, "q", 1), (False, 1, "advantage", 1)],
 )
-def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_form):
+def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_form, seeds):
     params = ENV.make_params(**LEARNING_TASK_ENV)
     cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step, critic_form=critic_form)
     agent = make_train(cfg, ENV, params)
-    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), 2))
+    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
     for _ in range(cfg.num_chunks):
         ts, _ = chunk(ts)
@@ -257,7 +262,7 @@ def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_f
     rnd = summarize(rollout(ENV, params, random_policy(ENV, params), None, key, 200))
     # Uniform random (v, w) drifts into a 5 cm circle 0.3 m away now and then (about 5 %).
     assert rnd["success_rate"] < 0.15, rnd
-    for s in range(2):
+    for s in range(seeds):
         learned = summarize(jax.tree.map(lambda x, s=s: x[s], greedy))
         assert learned["success_rate"] > 0.8, (s, learned)
         assert learned["collision_rate"] < 0.05, (s, learned)
@@ -265,7 +270,8 @@ def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_f
         assert learned["mean_steps"] < 0.8 * params.max_steps, (s, learned)
 
 
-@pytest.mark.parametrize(("mirror", "n_step"), [(False, 1), (True, 1), (False, 3)])
+# The mirror and the n-step buffer (its ``done`` column) in one run.
+@pytest.mark.parametrize(("mirror", "n_step"), [(False, 1), (True, 3)])
 def test_resume_is_exact(tmp_path, mirror, n_step):
     rc = dict(
         env_id="rovernav/KheperaPositionContinuous-v0",
