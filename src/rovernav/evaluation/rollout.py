@@ -78,7 +78,8 @@ def rollout(
 
     Compiled as one program (``env``, ``policy`` and ``num_episodes`` static), also when
     called outside ``jit``: run op by op, a 2,000-episode random rollout on a 5x5 Mars
-    scene took 36 s, nearly all of it compiling each operation, and 12.5 s jitted."""
+    scene took 36 s, nearly all of it compiling each operation, and 12.5 s jitted (2-core
+    AMD EPYC, two other jobs running, both times)."""
     n = env.max_episode_steps(env_params)
     return _rollout(env, policy, int(num_episodes), n, env_params, policy_params, key)
 
