@@ -243,7 +243,7 @@ LEARNING_TASK = dict(
 #: that it still learns). ``benchmarks/ddpg_test_task_seeds.py`` with ``--mirror``,
 #: ``--n-step 4`` or ``--critic-form advantage`` sizes an option's budget as the plain
 #: one's. Not the mirror and 4-step targets together: on this short task 4 of 8 seeds fell
-#: short that way (AMD EPYC, 96,000 steps), against 0 of 8 with the advantage critic.
+#: short that way (AMD EPYC, 96,000 steps), against 0 of 8 for each option alone.
 @pytest.mark.parametrize(
     ("mirror", "n_step", "critic_form", "seeds"),
     [(False, 1, "q", 2), (True, 1, "q", 1), (False, 4, "q", 1), (False, 1, "advantage", 1)],

@@ -19,9 +19,7 @@ from rovernav.evaluation.policy import Policy
 METRIC_KEYS = ("success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes")
 
 
-def _episode(env, env_params, policy: Policy, policy_params, key, record: bool, max_steps=None):
-    if max_steps is None:
-        max_steps = env.max_episode_steps(env_params)
+def _episode(env, env_params, policy: Policy, policy_params, key, record: bool, max_steps: int):
     k_reset, k_init, k_run = jax.random.split(key, 3)
     obs, state = env.reset(k_reset, env_params)
     carry = policy.init(k_init, policy_params)
