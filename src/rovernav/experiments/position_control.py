@@ -626,19 +626,13 @@ def _miss(arena, method, seed, task, what, tr) -> dict[str, Any]:
 def load_policy(cell_dir: Path):
     """The trained agent of a finished cell and its seeds' actor / Q-network params.
 
-    As ``driver.load_run``, but the checkpoint's template comes from ``jax.eval_shape``
-    of the agent's ``init`` (traced, never compiled: a few seconds less per cell).
+    As ``driver.load_run`` (the env and scene bank of a bank-size-1 ``prepare``).
     """
-    from rovernav.agents.common import checkpoint
-    from rovernav.agents.common.driver import Run, RunConfig, UserError
+    from rovernav.agents.common.driver import Run, RunConfig
 
     rc = RunConfig(**json.loads((cell_dir / "config.json").read_text()))
-    run = Run(rc).prepare(bank_size=1)
-    template = jax.eval_shape(run.init, run.seed_keys())
-    try:
-        state, _ = checkpoint.load(cell_dir / "checkpoint.npz", template)
-    except checkpoint.CheckpointError as e:
-        raise UserError(str(e)) from None
+    run = Run(rc)
+    state, _ = run.restore(cell_dir)
     return run.agent, state.params
 
 

@@ -37,8 +37,10 @@ def save(path: str | Path, tree: Any, meta: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def load(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
-    """Restore a pytree shaped like ``template`` and the saved metadata."""
+def load(path: str | Path, template: Any, sharding: Any = None) -> tuple[Any, dict[str, Any]]:
+    """Restore a pytree shaped like ``template`` (arrays, or ``jax.eval_shape``'s shapes)
+    and the saved metadata. Each array is placed with ``sharding`` where given, else where
+    the template's leaf lives, else on the default device."""
     path = Path(path)
     if not path.exists():
         raise CheckpointError(f"no checkpoint at {path}")
@@ -65,4 +67,8 @@ def load(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
                 f"checkpoint {path} does not fit this run: array {i} is {a.dtype}{list(a.shape)}, "
                 f"expected {t.dtype}{list(t.shape)}"
             )
-    return jax.tree.unflatten(treedef, [jax.numpy.asarray(a) for a in arrays]), meta
+    restored = []
+    for a, t in zip(arrays, leaves, strict=True):
+        where = sharding if sharding is not None else getattr(t, "sharding", None)
+        restored.append(jax.numpy.asarray(a) if where is None else jax.device_put(a, where))
+    return jax.tree.unflatten(treedef, restored), meta

@@ -166,6 +166,27 @@ class Run:
     def over_seeds(self, fn):
         return over_seeds(fn, self.rc.seeds, self.max_devices)
 
+    def restore(self, run_dir: Path):
+        """The run's last checkpoint, checked against the shapes of a fresh state, its arrays
+        placed over the devices as a fresh state's are. The shapes come from ``eval_shape`` of
+        ``init`` (traced, not compiled); the placement makes the restored state the same input
+        to the jitted chunk as a fresh one, so that ``--resume`` runs the chunk program the run
+        compiled before (found in the compilation cache) instead of compiling another."""
+        self.prepare(bank_size=1)  # a one-scene bank: the state's structure, at no cost
+        template = jax.eval_shape(self.init, self.seed_keys())
+        try:
+            return checkpoint.load(run_dir / "checkpoint.npz", template, self.state_sharding())
+        except checkpoint.CheckpointError as e:
+            raise UserError(str(e)) from None
+
+    def state_sharding(self):
+        """Where ``init`` puts the train state: the seed axis split over ``seed_mesh``'s
+        devices, or the default device."""
+        mesh = seed_mesh(self.rc.seeds, self.max_devices)
+        if mesh is None:
+            return jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        return jax.sharding.NamedSharding(mesh, PartitionSpec("seeds"))
+
     def _bank(self, size: int, params):
         """The training scene bank; cached per process, so the cells of a study that share
         an env (one per agent) generate it once."""
@@ -370,18 +391,8 @@ def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
     run_dir = Path(run_dir)
     rc = read_run_config(run_dir, f"{run_dir} is not a rovernav run (no config.json)")
     run = Run(rc)
-    state, meta = _restore(run, run_dir)
+    state, meta = run.restore(run_dir)
     return run, state, meta
-
-
-def _restore(run: Run, run_dir: Path):
-    """The run's last checkpoint, checked against a freshly initialised state."""
-    run.prepare(bank_size=1)  # a one-scene bank: the state's structure, at no cost
-    template = run.init(run.seed_keys())
-    try:
-        return checkpoint.load(run_dir / "checkpoint.npz", template)
-    except checkpoint.CheckpointError as e:
-        raise UserError(str(e)) from None
 
 
 def _check_same_env_params(rc: RunConfig, saved: RunConfig, have) -> None:
@@ -439,7 +450,7 @@ def train(
         rc = saved
         started = (out / "checkpoint.npz").exists()
         if started:
-            state, meta = _restore(run, out)
+            state, meta = run.restore(out)
             start_chunk = int(meta["chunk"]) + 1
             elapsed0 = float(meta.get("wall_clock_s", 0.0))
         run.prepare()
