@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from rovernav.cli import main
+
 ENV = "rovernav/Mars-10x10-v0"
 TINY = [
     "--set",
@@ -93,10 +95,15 @@ def test_list_json():
     assert "gdh-dqn" in d["agents"] and "gdh-dqn" in d["studies"]
 
 
-def test_help_on_every_command():
+def test_help_on_every_command(capsys):
+    # In this process (an interpreter start per command costs more than the help itself);
+    # `rovernav list --json` above and the run fixture go through a real process start.
     for cmd in ("list", "train", "eval", "render", "plot", "reproduce"):
-        r = rovernav(cmd, "--help")
-        assert r.returncode == 0 and "usage" in r.stdout.lower()
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as e:
+            main([cmd, "--help"])
+        assert e.value.code in (0, None), cmd
+        assert "usage" in capsys.readouterr().out.lower(), cmd
 
 
 def test_train_writes_the_run(run_dir):
@@ -192,13 +199,39 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("args, needle", BAD)
-def test_bad_input_one_line_exit_2(args, needle, tmp_path):
+def _bad_input_case(tmp_path, args):
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    before = snapshot(out)
     full = [*args, "--out", out] if args[0] == "train" else args
+    return out, snapshot(out), [str(a) for a in full]
+
+
+@pytest.mark.parametrize("args, needle", BAD)
+def test_bad_input_one_line_exit_2(args, needle, tmp_path, monkeypatch, capsys):
+    # ``rovernav.cli.main`` in this process, from the folder a user would be in: the same
+    # checks and message as the command (a process start per case would be most of the
+    # time); the cases below also go through a real process start.
+    out, before, full = _bad_input_case(tmp_path, args)
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    code = main(full)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert needle in lines[0] and "Traceback" not in err
+    assert snapshot(out) == before
+
+
+#: An unknown id, an unknown config key, an argument tyro refuses.
+AS_COMMAND = ["unknown env id", "unknown config key 'learning_rat'", "Unrecognized"]
+
+
+@pytest.mark.parametrize("needle", AS_COMMAND)
+def test_bad_input_as_a_command(needle, tmp_path):
+    (args,) = [a for a, n in BAD if n == needle]
+    out, before, full = _bad_input_case(tmp_path, args)
     r = rovernav(*full, cwd=tmp_path)
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = r.stderr.strip().splitlines()
@@ -250,7 +283,8 @@ def test_unknown_config_key_in_file(tmp_path):
     assert not out.exists()
 
 
-def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path):
+def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # in this process, as test_bad_input_one_line_exit_2
     f = tmp_path / "notes.txt"
     f.write_text("mine")
     (tmp_path / "d.gif").mkdir()
@@ -261,7 +295,9 @@ def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path):
         (["render", "--env", ENV, "--controller", "astar", "--out", tmp_path / "d.gif"], "folder"),
         (["render", "--env", ENV, "--controller", "astar", "--out", f / "x.gif"], "a file"),
     ]:
-        r = rovernav(*args, cwd=tmp_path)
-        lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2 and len(lines) == 1 and needle in lines[0], (args, r.stderr)
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        err = capsys.readouterr().err
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and needle in lines[0], (args, err)
     assert f.read_text() == "mine" and not any((tmp_path / "d.gif").iterdir())
