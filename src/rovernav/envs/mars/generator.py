@@ -97,6 +97,25 @@ def _choice_from_mask(key: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.A
     return jnp.stack([idx // w, idx % w]).astype(jnp.int32), mask.any()
 
 
+def _retry_body(attempt, k0):
+    """The body of a draw-until-valid ``while_loop`` whose carry is ``(tries, key,
+    *attempt's outputs)`` and starts at ``tries == 0`` with placeholder outputs: the first
+    pass draws with ``k0``, each later one with a key split off the carried one. The
+    draws are those of a first attempt written before the loop, but ``attempt`` is traced
+    (and compiled) once instead of twice: every program that generates scenes compiles
+    faster, its random bits unchanged."""
+
+    def body(c):
+        tries, k, *_ = c
+        k_next, sub = jax.random.split(k)
+        first = tries == 0
+        sub = jnp.where(first, k0, sub)
+        k_next = jnp.where(first, k, k_next)
+        return (tries + 1, k_next, *attempt(sub))
+
+    return body
+
+
 def generate_scene(
     key: jax.Array,
     height: int,
@@ -129,13 +148,18 @@ def generate_scene(
         tries, *_, found = c
         return jnp.logical_and(~found, tries < max_tries)
 
-    def body(c):
-        tries, k, *_ = c
-        k, sub = jax.random.split(k)
-        return (tries + 1, k, *attempt(sub))
-
     k0, k = jax.random.split(key)
-    init = (jnp.int32(1), k, *attempt(k0))
+    body = _retry_body(attempt, k0)
+    z2 = jnp.zeros(2, jnp.int32)
+    init = (
+        jnp.int32(0),
+        k,
+        jnp.zeros((height, width), bool),
+        z2,
+        z2,
+        jnp.int32(0),
+        jnp.bool_(False),
+    )
     _, _, obst, start, goal, plen, found = jax.lax.while_loop(cond, body, init)
     # After max_tries failures (only for absurd settings, which validation refuses) fall
     # back to an empty map so that the state stays valid.

@@ -56,6 +56,7 @@ from rovernav.envs.mars.env import MarsEnv, window_bits
 from rovernav.envs.mars.generator import (
     UNREACHED,
     SceneConfigError,
+    _retry_body,
     bfs_distance,
     obstacle_field,
 )
@@ -196,14 +197,14 @@ class MarsMultiEnv(MarsEnv):
             tries, *_, found = c
             return jnp.logical_and(~found, tries < 64)
 
-        def body(c):
-            tries, k, *_ = c
-            k, sub = jax.random.split(k)
-            return (tries + 1, k, *attempt(sub))
-
         k0, k = jax.random.split(key)
+        blank = (
+            jnp.zeros((h, w), bool),
+            jnp.zeros(2, jnp.int32),
+            jnp.zeros((k_goals, 2), jnp.int32),
+        )
         _, _, obst, start, goals, found = jax.lax.while_loop(
-            cond, body, (jnp.int32(1), k, *attempt(k0))
+            cond, _retry_body(attempt, k0), (jnp.int32(0), k, *blank, jnp.bool_(False))
         )
         obst = jnp.where(found, obst, jnp.zeros_like(obst))
         free = ~obst
