@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from rovernav._compile import jit_once
 from rovernav.agents import AGENTS
 from rovernav.agents.common import replay
 from rovernav.agents.common.config import ConfigError, config_from_dict
@@ -34,7 +35,7 @@ def test_actor_outputs_sigmoid_v_and_tanh_w_in_the_action_box():
     p = ENV.default_params
     agent = make_train(DDPGConfig(**TINY), ENV, p)
     assert agent.squash == ("sigmoid", "tanh")  # read off the box [0, v_max] x [-w_max, w_max]
-    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    ts = jit_once(agent.init)(jax.random.PRNGKey(0))
     obs = jax.random.uniform(jax.random.PRNGKey(1), (256, 12), minval=-5.0, maxval=5.0)
     a = np.asarray(agent.greedy_action(ts.params, obs))
     assert a.shape == (256, 2)
@@ -90,7 +91,7 @@ def test_action_margin_clips_forward_and_passes_the_gradient_back():
 def test_one_update_moves_the_targets_by_tau():
     cfg = DDPGConfig(**{**TINY, "tau": 0.25})
     agent = make_train(cfg, ENV, ENV.default_params)
-    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    ts = jit_once(agent.init)(jax.random.PRNGKey(0))
     buf = ts.buffer
     for i in range(3):  # a few random transitions (stepping the env eagerly is slow)
         k1, k2, k3 = jax.random.split(jax.random.PRNGKey(10 + i), 3)
@@ -118,7 +119,7 @@ def test_ddpg_critic_target_uses_the_n_step_sum():
     small = {"num_envs": 2, "buffer_size": 16, "gradient_steps": 1, "gamma": 0.5, "n_step": 3}
     cfg = DDPGConfig(**{**TINY, **small})
     agent = make_train(cfg, ENV, ENV.default_params)
-    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    ts = jit_once(agent.init)(jax.random.PRNGKey(0))
     assert "done" in ts.buffer.data
     buf = ts.buffer
     rng = np.random.default_rng(0)
@@ -252,13 +253,13 @@ def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_f
     params = ENV.make_params(**LEARNING_TASK_ENV)
     cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step, critic_form=critic_form)
     agent = make_train(cfg, ENV, params)
-    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
+    ts = jit_once(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
     for _ in range(cfg.num_chunks):
         ts, _ = chunk(ts)
     key = jax.random.PRNGKey(11)
     pol = agent.policy()
-    greedy = jax.jit(jax.vmap(lambda p: rollout(ENV, params, pol, p, key, 200)))(ts.params)
+    greedy = jit_once(jax.vmap(lambda p: rollout(ENV, params, pol, p, key, 200)))(ts.params)
     rnd = summarize(rollout(ENV, params, random_policy(ENV, params), None, key, 200))
     # Uniform random (v, w) drifts into a 5 cm circle 0.3 m away now and then (about 5 %).
     assert rnd["success_rate"] < 0.15, rnd
@@ -317,7 +318,7 @@ def test_resume_is_exact(tmp_path, mirror, n_step):
 def test_advantage_critic_by_hand():
     cfg = DDPGConfig(**{**TINY, "critic_form": "advantage", "advantage_scale": 0.1, "gamma": 0.5})
     agent = make_train(cfg, ENV, ENV.default_params)
-    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    ts = jit_once(agent.init)(jax.random.PRNGKey(0))
     cp = ts.critic_params["params"]
     assert set(cp) == {"v", "a"}  # a value net and an advantage net
     rng = np.random.default_rng(1)
@@ -365,7 +366,7 @@ def test_advantage_critic_by_hand():
 def test_actor_delay_holds_the_actor_while_the_critic_learns():
     cfg = DDPGConfig(**{**TINY, "actor_delay": 2})
     agent = make_train(cfg, ENV, ENV.default_params)
-    ts = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    ts = jit_once(agent.init)(jax.random.PRNGKey(0))
     buf = ts.buffer
     k1, k2, k3 = jax.random.split(jax.random.PRNGKey(10), 3)
     buf = replay.add(

@@ -4,6 +4,7 @@ import jax
 import numpy as np
 import pytest
 
+from rovernav._compile import jit_once
 from rovernav.agents.common.driver import RunConfig, json_safe, load_run, train
 from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.controllers import random_policy
@@ -13,7 +14,7 @@ from rovernav.evaluation.rollout import rollout, summarize
 
 def _train(cfg, env, params, seeds=2):
     agent = make_train(cfg, env, params)
-    ts = jax.jit(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
+    ts = jit_once(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
     chunk = jax.jit(jax.vmap(agent.train_chunk))
     for _ in range(cfg.num_chunks):
         ts, m = chunk(ts)

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from rovernav._compile import jit_once
 from rovernav.agents.common import replay
 from rovernav.agents.hdqn import HDQNConfig, HiReplay, make_train
 from rovernav.envs.mars.multigoal import MarsMultiEnv
@@ -213,12 +214,12 @@ def _learn(variant, **kw):
         **kw,
     )
     ag = make_train(cfg, env, params)
-    ts = jax.jit(jax.vmap(ag.init))(jax.random.split(jax.random.PRNGKey(0), 2))
+    ts = jit_once(jax.vmap(ag.init))(jax.random.split(jax.random.PRNGKey(0), 2))
     chunk = jax.jit(jax.vmap(ag.train_chunk))
     for _ in range(cfg.num_chunks):
         ts, m = chunk(ts)
     pol = ag.policy()
-    fn = jax.jit(jax.vmap(lambda p: rollout(env, params, pol, p, jax.random.PRNGKey(5), 300)))
+    fn = jit_once(jax.vmap(lambda p: rollout(env, params, pol, p, jax.random.PRNGKey(5), 300)))
     res = jax.device_get(fn(ts.params))
     return [summarize(jax.tree.map(lambda x, s=s: x[s], res))["success_rate"] for s in range(2)]
 
@@ -261,7 +262,7 @@ def test_low_level_explores_on_its_own_schedule():
         greedy = jnp.argmax(ag.lo_q(ts.lo.params, lo_obs), axis=-1)
         return new, (new.lo_buffer.data["action"][row] == greedy).mean()
 
-    ts = jax.jit(ag.init)(jax.random.PRNGKey(0))
+    ts = jit_once(ag.init)(jax.random.PRNGKey(0))
     for _ in range(5):
         ts, agree = step(ts, jnp.float32(0.0))
         assert float(agree) == 1.0

@@ -7,13 +7,13 @@ turns them into the metrics every command reports.
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rovernav._compile import jit_once
 from rovernav.evaluation.policy import Policy
 
 METRIC_KEYS = ("success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes")
@@ -82,7 +82,7 @@ def rollout(
     return _rollout(env, policy, int(num_episodes), n, env_params, policy_params, key)
 
 
-@partial(jax.jit, static_argnums=(0, 1, 2, 3))
+@jit_once(static_argnums=(0, 1, 2, 3))
 def _rollout(env, policy: Policy, num_episodes: int, max_steps, env_params, policy_params, key):
     keys = jax.random.split(key, num_episodes)
     fn = lambda k: _episode(env, env_params, policy, policy_params, k, False, max_steps)
@@ -96,7 +96,7 @@ def record_episode(env, env_params, policy: Policy, policy_params, key) -> dict[
     return _record(env, policy, n, env_params, policy_params, key)
 
 
-@partial(jax.jit, static_argnums=(0, 1, 2))
+@jit_once(static_argnums=(0, 1, 2))
 def _record(env, policy: Policy, max_steps, env_params, policy_params, key):
     return _episode(env, env_params, policy, policy_params, key, True, max_steps)
 

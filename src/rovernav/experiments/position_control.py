@@ -141,6 +141,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rovernav._compile import jit_once
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
 from rovernav.evaluation.policy import Policy
 from rovernav.evaluation.rollout import record_episode, rollout
@@ -402,7 +403,7 @@ def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
 
     f = jax.vmap(one, in_axes=(None, None, 0))  # runs
     f = jax.vmap(f, in_axes=(None, 0, None))  # seeds / controllers
-    f = jax.jit(jax.vmap(f, in_axes=(0, 0, None)))  # arenas
+    f = jit_once(jax.vmap(f, in_axes=(0, 0, None)))  # arenas
     return jax.device_get(f(scenes, policy_params, jnp.arange(n_runs, dtype=jnp.int32)))
 
 
@@ -467,7 +468,7 @@ def fastest_discrete_times(max_turn_steps: int = 90, horizon: int = 600) -> np.n
 
     f = jax.vmap(run, in_axes=(None, None, 0))  # k
     f = jax.vmap(f, in_axes=(None, 0, None))  # turn side
-    f = jax.jit(jax.vmap(f, in_axes=(0, None, None)))  # target
+    f = jit_once(jax.vmap(f, in_axes=(0, None, None)))  # target
     n = len(TEST_BEARINGS_DEG)
     steps = np.asarray(f(jnp.arange(n), jnp.array([0, 2]), jnp.arange(max_turn_steps)))
     best = steps.reshape(n, -1).min(axis=1).astype(np.float64)

@@ -23,6 +23,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
+from rovernav._compile import jit_once, once_options
 from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
 from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
@@ -99,7 +100,7 @@ def seed_mesh(seeds: int, max_devices: int | None = None) -> Mesh | None:
     return None if d == 1 else Mesh(np.array(devices[:d]), ("seeds",))
 
 
-def over_seeds(fn, seeds: int, max_devices: int | None = None):
+def over_seeds(fn, seeds: int, max_devices: int | None = None, once: bool = False):
     """``fn`` vmapped over a leading seed axis of ``seeds`` and jitted. Where there are
     several devices (one per CPU core by default, see ``rovernav._devices``), the seed axis
     is split over as many as divide ``seeds`` (``seed_mesh``), each device running its
@@ -109,13 +110,18 @@ def over_seeds(fn, seeds: int, max_devices: int | None = None):
     XLA sums a batched matrix product in an order that depends on the batch size, as it
     already does between ``--seeds 1`` and ``--seeds 2`` on one device. A run is
     reproducible on the same machine; across machines with other core counts it is
-    reproducible in distribution, not bit for bit."""
+    reproducible in distribution, not bit for bit.
+
+    ``once``: a program the run executes once or a few times (``init``, an evaluation),
+    compiled with ``rovernav._compile.once_options``."""
     vfn = jax.vmap(fn)
     mesh = seed_mesh(seeds, max_devices)
+    opts = once_options() if once else None
     if mesh is None:
-        return jax.jit(vfn)
+        return jax.jit(vfn, compiler_options=opts)
     spec = PartitionSpec("seeds")
-    return jax.jit(jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
+    sharded = jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
+    return jax.jit(sharded, compiler_options=opts)
 
 
 class Run:
@@ -159,12 +165,12 @@ class Run:
             self._agent = self.spec.make_train(self.cfg, self.env, params)
         except ConfigError as e:
             raise UserError(str(e)) from None
-        self.init = self.over_seeds(self._agent.init)
+        self.init = self.over_seeds(self._agent.init, once=True)
         self.chunk = self.over_seeds(self._agent.train_chunk)
         return self
 
-    def over_seeds(self, fn):
-        return over_seeds(fn, self.rc.seeds, self.max_devices)
+    def over_seeds(self, fn, once: bool = False):
+        return over_seeds(fn, self.rc.seeds, self.max_devices, once)
 
     def restore(self, run_dir: Path):
         """The run's last checkpoint, checked against the shapes of a fresh state, its arrays
@@ -209,7 +215,8 @@ class Run:
         n = self.rc.eval_episodes if episodes is None else episodes
         policy = self.agent.policy()
         key = jax.random.PRNGKey(EVAL_KEY)
-        fn = self.over_seeds(lambda p: rollout(self.env, self.eval_params, policy, p, key, n))
+        run = lambda p: rollout(self.env, self.eval_params, policy, p, key, n)  # noqa: E731
+        fn = self.over_seeds(run, once=True)
         res = jax.device_get(fn(state.params))
         out = []
         for s in range(self.rc.seeds):
@@ -221,7 +228,7 @@ class Run:
 def evaluate_policy(env, params, policy, policy_params, episodes: int) -> dict[str, float]:
     """Metrics of one policy on the evaluation scenes every agent and controller meets."""
     key = jax.random.PRNGKey(EVAL_KEY)
-    fn = jax.jit(lambda k: rollout(env, params, policy, policy_params, k, episodes))
+    fn = jit_once(lambda k: rollout(env, params, policy, policy_params, k, episodes))
     return summarize(jax.device_get(fn(key)))
 
 
