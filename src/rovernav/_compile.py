@@ -4,27 +4,25 @@ A train state's ``init``, a greedy evaluation over fresh scenes, the position st
 runs: each is compiled, run once or a handful of times, and thrown away, so their compile
 time is nearly all of their cost. On the CPU, XLA hands every program to LLVM at
 optimisation level 3 (``xla_backend_optimization_level``); at level 1 these programs
-compile two to three times faster, run as fast (their time is in Eigen's matrix products
-and in loops that level 1 already compiles well) and give the same bits. Measured on a
+compile two to three times faster, run as fast and give the same bits. Measured on a
 2-core AMD EPYC, one program at a time, level 3 against level 1:
 
-=============================================  ===============  ==========  ==========
-program                                        compile (s)      run (s)     same bits
-=============================================  ===============  ==========  ==========
-DDPG ``init``, 2 seeds, position env           4.57 -> 1.59     0.002       yes
-GDH-DQN ``init``, 2 seeds, Mars 5x5            7.56 -> 3.11     0.01        yes
-DQN greedy evaluation, 1,000 Mars 10x10 eps    3.36 -> 2.13     0.53 -> 0.47  yes
-=============================================  ===============  ==========  ==========
+* DDPG ``init``, 2 seeds, position env: compile 4.57 -> 1.59 s, run 2 ms; same bits.
+* GDH-DQN ``init``, 2 seeds, Mars 5x5: compile 7.56 -> 3.11 s, run 13 / 9 ms; same bits.
+* DQN greedy evaluation, 1,000 episodes, Mars 10x10: compile 3.36 -> 2.13 s, run 0.53 /
+  0.47 s; same bits.
 
 Training chunks keep level 3: they run for minutes, and level 1 changes their rounding
-(a DQN chunk's results were not bit-identical), which would move every measured figure.
-The Mars scene bank keeps it too: level 1 halves its compile but runs the generator 40 %
-slower, a loss for the default banks of 16,384-32,768 scenes. ``tests/agents/
-test_compile_options.py`` checks the same-bits claim on GDH-DQN's and DDPG's ``init`` and
-greedy evaluation; the CLI's tiny DQN-HER, GDH-DQN and DDPG runs, an A* evaluation and a
-tiny position-control study gave equal checkpoints, summaries and results rows.
+(DQN's and GDH-DQN's chunks were not bit-identical; DDPG's was), which would move every
+measured figure. The Mars scene bank keeps it too: level 1 compiled the generator 30-50 %
+faster but ran 2,048 scenes 12-41 % slower, a loss for the default banks of 16,384 to
+32,768 scenes.
 
-Other backends (GPU) get their defaults: ``once_options`` is None there.
+``tests/agents/test_compile_options.py`` checks the same-bits claim on GDH-DQN's and
+DDPG's ``init`` and greedy evaluation; the CLI's tiny DQN-HER, GDH-DQN and DDPG runs, an
+A* evaluation and a tiny position-control study gave equal checkpoints, summaries and
+results rows at both levels. Other backends (GPU) keep their defaults: ``once_options``
+is None there.
 """
 
 from __future__ import annotations

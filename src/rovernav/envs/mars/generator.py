@@ -97,7 +97,7 @@ def _choice_from_mask(key: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.A
     return jnp.stack([idx // w, idx % w]).astype(jnp.int32), mask.any()
 
 
-def _retry_body(attempt, k0):
+def retry_body(attempt, k0):
     """The body of a draw-until-valid ``while_loop`` whose carry is ``(tries, key,
     *attempt's outputs)`` and starts at ``tries == 0`` with placeholder outputs: the first
     pass draws with ``k0``, each later one with a key split off the carried one. The
@@ -149,7 +149,7 @@ def generate_scene(
         return jnp.logical_and(~found, tries < max_tries)
 
     k0, k = jax.random.split(key)
-    body = _retry_body(attempt, k0)
+    body = retry_body(attempt, k0)
     z2 = jnp.zeros(2, jnp.int32)
     init = (
         jnp.int32(0),

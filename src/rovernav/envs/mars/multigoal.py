@@ -56,9 +56,9 @@ from rovernav.envs.mars.env import MarsEnv, window_bits
 from rovernav.envs.mars.generator import (
     UNREACHED,
     SceneConfigError,
-    _retry_body,
     bfs_distance,
     obstacle_field,
+    retry_body,
 )
 
 
@@ -204,7 +204,7 @@ class MarsMultiEnv(MarsEnv):
             jnp.zeros((k_goals, 2), jnp.int32),
         )
         _, _, obst, start, goals, found = jax.lax.while_loop(
-            cond, _retry_body(attempt, k0), (jnp.int32(0), k, *blank, jnp.bool_(False))
+            cond, retry_body(attempt, k0), (jnp.int32(0), k, *blank, jnp.bool_(False))
         )
         obst = jnp.where(found, obst, jnp.zeros_like(obst))
         free = ~obst
