@@ -5,7 +5,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rovernav._compile import jit_once
 from rovernav.controllers import astar_cost_to_go, astar_policy, make_controller
 from rovernav.envs.mars import MarsEnv
 from rovernav.evaluation.rollout import rollout, summarize
@@ -27,9 +26,8 @@ def test_astar_path_is_shortest(size):
     env = MarsEnv(*size)
     p = env.default_params
     pol = astar_policy(env, p)
-    run = jit_once(lambda k: rollout(env, p, pol, None, k, 200))
-    for seed in range(3):
-        res = summarize(run(jax.random.PRNGKey(seed)))
+    for seed in range(3):  # one compiled program (rollout's), three keys
+        res = summarize(rollout(env, p, pol, None, jax.random.PRNGKey(seed), 200))
         assert res["success_rate"] == 1.0
         assert res["spl"] == 1.0  # every path as long as the BFS shortest path
 
@@ -38,7 +36,7 @@ def test_random_controller_rarely_succeeds():
     env = MarsEnv(10, 10)
     p = env.default_params
     pol = make_controller("random", env, p)
-    res = summarize(jit_once(lambda k: rollout(env, p, pol, None, k, 500))(jax.random.PRNGKey(0)))
+    res = summarize(rollout(env, p, pol, None, jax.random.PRNGKey(0), 500))
     assert res["success_rate"] < 0.1 and res["collision_rate"] > 0.5
 
 
@@ -84,7 +82,7 @@ def test_astar_multigoal_tours_are_shortest(size):
     env = MarsMultiEnv(*size)
     p = env.default_params
     pol = astar_policy(env, p)
-    res = summarize(jit_once(lambda k: rollout(env, p, pol, None, k, 200))(jax.random.PRNGKey(3)))
+    res = summarize(rollout(env, p, pol, None, jax.random.PRNGKey(3), 200))
     assert res["success_rate"] == 1.0 and res["spl"] == 1.0  # each tour as long as the shortest
 
 

@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rovernav._compile import jit_once
 from rovernav.controllers import (
     CONTROLLERS,
     BraitenbergConfig,
@@ -227,7 +226,7 @@ def test_controllers_run_through_the_common_rollout():
     env = PositionEnv(continuous=True)
     p = env.test_params(max_steps=800)
     policy = make_controller("ipc", env, p)
-    res = jit_once(lambda k: rollout(env, p, policy, None, k, 8))(jax.random.PRNGKey(1))
+    res = rollout(env, p, policy, None, jax.random.PRNGKey(1), 8)
     stats = summarize(res)
     assert stats["success_rate"] == 1.0 and stats["collision_rate"] == 0.0
 

@@ -23,7 +23,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from rovernav._compile import jit_once, once_options
+from rovernav._compile import once_options
 from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
 from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
@@ -178,7 +178,7 @@ class Run:
         ``init`` (traced, not compiled); the placement makes the restored state the same input
         to the jitted chunk as a fresh one, so that ``--resume`` runs the chunk program the run
         compiled before (found in the compilation cache) instead of compiling another."""
-        self.prepare(bank_size=1)  # a one-scene bank: the state's structure, at no cost
+        self.prepare(bank_size=1)  # any bank gives the state's shapes; the smallest
         template = jax.eval_shape(self.init, self.seed_keys())
         try:
             return checkpoint.load(run_dir / "checkpoint.npz", template, self.state_sharding())
@@ -228,8 +228,7 @@ class Run:
 def evaluate_policy(env, params, policy, policy_params, episodes: int) -> dict[str, float]:
     """Metrics of one policy on the evaluation scenes every agent and controller meets."""
     key = jax.random.PRNGKey(EVAL_KEY)
-    fn = jit_once(lambda k: rollout(env, params, policy, policy_params, k, episodes))
-    return summarize(jax.device_get(fn(key)))
+    return summarize(jax.device_get(rollout(env, params, policy, policy_params, key, episodes)))
 
 
 def mean_metrics(per_seed: list[dict[str, float]]) -> dict[str, float]:

@@ -97,13 +97,20 @@ def _choice_from_mask(key: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.A
     return jnp.stack([idx // w, idx % w]).astype(jnp.int32), mask.any()
 
 
-def retry_body(attempt, k0):
-    """The body of a draw-until-valid ``while_loop`` whose carry is ``(tries, key,
-    *attempt's outputs)`` and starts at ``tries == 0`` with placeholder outputs: the first
-    pass draws with ``k0``, each later one with a key split off the carried one. The
-    draws are those of a first attempt written before the loop, but ``attempt`` is traced
-    (and compiled) once instead of twice: every program that generates scenes compiles
-    faster, its random bits unchanged."""
+def draw_until_valid(attempt, key: jax.Array, max_tries: int):
+    """``attempt(k)``'s outputs, whose last is a bool ``found``: the first draw with
+    ``found`` among at most ``max_tries`` (``lax.while_loop``), else the last one drawn.
+
+    The first draw uses the first half of ``split(key)``, each later one a key split off
+    the second half. The loop starts from zero placeholders of ``attempt``'s shapes
+    (``eval_shape``), so ``attempt`` is traced and compiled once, not once before the loop
+    and again in its body: every program that generates scenes compiles faster."""
+    k0, k = jax.random.split(key)
+    blank = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(attempt, k0))
+
+    def cond(c):
+        tries, _, *out = c
+        return jnp.logical_and(~out[-1], tries < max_tries)
 
     def body(c):
         tries, k, *_ = c
@@ -113,7 +120,8 @@ def retry_body(attempt, k0):
         k_next = jnp.where(first, k, k_next)
         return (tries + 1, k_next, *attempt(sub))
 
-    return body
+    _, _, *out = jax.lax.while_loop(cond, body, (jnp.int32(0), k, *blank))
+    return tuple(out)
 
 
 def generate_scene(
@@ -144,23 +152,7 @@ def generate_scene(
         goal, found = _choice_from_mask(k3, ok_goal)
         return obst, start, goal, dist[goal[0], goal[1]], found
 
-    def cond(c):
-        tries, *_, found = c
-        return jnp.logical_and(~found, tries < max_tries)
-
-    k0, k = jax.random.split(key)
-    body = retry_body(attempt, k0)
-    z2 = jnp.zeros(2, jnp.int32)
-    init = (
-        jnp.int32(0),
-        k,
-        jnp.zeros((height, width), bool),
-        z2,
-        z2,
-        jnp.int32(0),
-        jnp.bool_(False),
-    )
-    _, _, obst, start, goal, plen, found = jax.lax.while_loop(cond, body, init)
+    obst, start, goal, plen, found = draw_until_valid(attempt, key, max_tries)
     # After max_tries failures (only for absurd settings, which validation refuses) fall
     # back to an empty map so that the state stays valid.
     empty = jnp.zeros_like(obst)

@@ -57,8 +57,8 @@ from rovernav.envs.mars.generator import (
     UNREACHED,
     SceneConfigError,
     bfs_distance,
+    draw_until_valid,
     obstacle_field,
-    retry_body,
 )
 
 
@@ -193,19 +193,7 @@ class MarsMultiEnv(MarsEnv):
             found = ok.sum() >= k_goals
             return obst, start, goals, found
 
-        def cond(c):
-            tries, *_, found = c
-            return jnp.logical_and(~found, tries < 64)
-
-        k0, k = jax.random.split(key)
-        blank = (
-            jnp.zeros((h, w), bool),
-            jnp.zeros(2, jnp.int32),
-            jnp.zeros((k_goals, 2), jnp.int32),
-        )
-        _, _, obst, start, goals, found = jax.lax.while_loop(
-            cond, retry_body(attempt, k0), (jnp.int32(0), k, *blank, jnp.bool_(False))
-        )
+        obst, start, goals, found = draw_until_valid(attempt, key, 64)
         obst = jnp.where(found, obst, jnp.zeros_like(obst))
         free = ~obst
         sources = jnp.concatenate([start[None], goals], axis=0)  # (K + 1, 2)
