@@ -132,9 +132,11 @@ def test_eval_run_and_controller_json(run_dir):
     assert d["success_rate"] == 1.0 and d["spl"] == 1.0 and d["episodes"] == 50
 
 
-def test_render_gif(run_dir, tmp_path):
+def test_render_gif(run_dir, tmp_path, capsys):
     import imageio.v3 as iio
 
+    # The run is rendered as a command; the controllers through ``rovernav.cli.main`` in
+    # this process (the same code after the process start, which costs seconds a case).
     for args in (
         ["--run", run_dir],
         ["--env", ENV, "--controller", "astar"],
@@ -142,10 +144,16 @@ def test_render_gif(run_dir, tmp_path):
         ["--env", "rovernav/KheperaPositionContinuous-v0", "--controller", "ipc"],
     ):
         out = tmp_path / "ep.gif"
-        r = rovernav("render", *args, "--out", out)
-        assert r.returncode == 0, (args, r.stderr)
-        # The controllers reach their goals (the fixture's tiny run need not).
-        assert "success" in r.stdout or args[0] == "--run", r.stdout
+        if args[0] == "--run":
+            r = rovernav("render", *args, "--out", out)
+            assert r.returncode == 0, (args, r.stderr)
+        else:
+            capsys.readouterr()
+            code = main(["render", *map(str, args), "--out", str(out)])
+            stdout, stderr = capsys.readouterr()
+            assert code in (0, None), (args, stderr)
+            # The controllers reach their goals (the fixture's tiny run need not).
+            assert "success" in stdout, stdout
         frames = iio.imread(out, index=None)
         assert frames.ndim == 4 and frames.shape[0] >= 2 and frames.shape[-1] in (3, 4)
 

@@ -240,18 +240,21 @@ LEARNING_TASK = dict(
 )
 
 
-#: Plain DDPG on two seeds, each option on one (each has its exact unit tests; these check
-#: that it still learns). ``benchmarks/ddpg_test_task_seeds.py`` with ``--mirror``,
-#: ``--n-step 4`` or ``--critic-form advantage`` sizes an option's budget as the plain
-#: one's. Not the mirror and 4-step targets together: on this short task 4 of 8 seeds fell
-#: short that way (AMD EPYC, 96,000 steps), against 0 of 8 for each option alone.
+#: Plain DDPG on two seeds, and on one seed each the mirror and the 4-step targets, which the
+#: position-control study trains with (each also has its exact unit tests; these check that
+#: it still learns).
+#: ``benchmarks/ddpg_test_task_seeds.py`` with ``--mirror`` or ``--n-step 4`` sizes an
+#: option's budget as the plain one's. Not the mirror and 4-step targets together: on this
+#: short task 4 of 8 seeds fell short that way (AMD EPYC, 96,000 steps), against 0 of 8 for
+#: each option alone. The advantage critic (``critic_form="advantage"``), tried for the
+#: study and dropped (README), keeps only its by-hand test below: its learning run here was
+#: the suite's longest test (55-82 s of a worker).
 @pytest.mark.parametrize(
-    ("mirror", "n_step", "critic_form", "seeds"),
-    [(False, 1, "q", 2), (True, 1, "q", 1), (False, 4, "q", 1), (False, 1, "advantage", 1)],
+    ("mirror", "n_step", "seeds"), [(False, 1, 2), (True, 1, 1), (False, 4, 1)]
 )
-def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, critic_form, seeds):
+def test_ddpg_learns_to_reach_targets_without_obstacles(mirror, n_step, seeds):
     params = ENV.make_params(**LEARNING_TASK_ENV)
-    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step, critic_form=critic_form)
+    cfg = DDPGConfig(**LEARNING_TASK, mirror=mirror, n_step=n_step)
     agent = make_train(cfg, ENV, params)
     ts = jit_once(jax.vmap(agent.init))(jax.random.split(jax.random.PRNGKey(0), seeds))
     chunk = jax.jit(jax.vmap(agent.train_chunk))

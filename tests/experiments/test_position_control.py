@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from rovernav.agents.common.driver import UserError
+from rovernav.cli import main
 from rovernav.controllers import make_controller
 from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, PositionEnv
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
@@ -209,6 +210,14 @@ def test_separate_runs_are_the_authors_three_target_form(study):
     assert "- three-separate, free arena: DDPG / DQN / best classical" in text
 
 
+def _main(capsys, *args):
+    """``rovernav ARGS`` through ``rovernav.cli.main`` in this process (the command's own
+    checks and message; the CLI tests run such cases as a real command too)."""
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    return code, capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "overrides, what",
     [
@@ -218,8 +227,9 @@ def test_separate_runs_are_the_authors_three_target_form(study):
         (["test_radius=0.45"], "overlaps test target"),
     ],
 )
-def test_cli_refuses_obstacles_on_the_start_or_a_target(cli, overrides, what):
-    r = cli(
+def test_cli_refuses_obstacles_on_the_start_or_a_target(capsys, overrides, what):
+    code, err = _main(
+        capsys,
         "eval",
         "--env",
         "rovernav/KheperaPositionContinuous-Obstacles-v0",
@@ -230,16 +240,17 @@ def test_cli_refuses_obstacles_on_the_start_or_a_target(cli, overrides, what):
         "--env-set",
         *overrides,
     )
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rovernav: error: obstacle "), r.stderr
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rovernav: error: obstacle "), err
     assert what in lines[0]
 
 
-def test_cli_reproduce_refuses_bad_seeds(cli, tmp_path):
-    r = cli("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
-    assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
+def test_cli_reproduce_refuses_bad_seeds(capsys, tmp_path):
+    args = ("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
+    code, err = _main(capsys, *args)
+    assert code == 2
+    assert err.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
     assert not any(tmp_path.iterdir())
 
 

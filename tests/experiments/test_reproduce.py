@@ -85,21 +85,31 @@ def test_cells_trained_with_other_settings_are_refused_untouched(in_process, tmp
 
 
 @pytest.mark.parametrize(
-    "args, needle",
+    "args, needle, as_command",
     [
-        (["reproduce", "no-such-study"], "unknown study 'no-such-study'"),
-        (["reproduce", "gdh-dqn", "--seeds", "0"], "--seeds must be >= 1"),
-        (["reproduce", "gdh-dqn", "--quick", "--ray", "127.0.0.1:1"], "cannot reach a Ray cluster"),
-        (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT"),
+        (["reproduce", "no-such-study"], "unknown study 'no-such-study'", False),
+        (["reproduce", "gdh-dqn", "--seeds", "0"], "--seeds must be >= 1", False),
+        # Ray's client in a process of its own, as the user meets it (and not in this one).
+        (["reproduce", "gdh-dqn", "--quick", "--ray", "127.0.0.1:1"], "cannot reach a Ray", True),
+        (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT", True),
     ],
 )
-def test_bad_input_one_line_exit_2(cli, tmp_path, args, needle):
+def test_bad_input_one_line_exit_2(cli, capsys, tmp_path, args, needle, as_command):
     out = tmp_path / "out"
-    r = cli(*args, "--out", out)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
+    if as_command:
+        r = cli(*args, "--out", out)
+        code, err = r.returncode, r.stderr
+    else:
+        from rovernav.cli import main
+
+        capsys.readouterr()
+        code = main([*args, "--out", str(out)])
+        err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rovernav: error:") and needle in lines[0]
-    assert "Traceback" not in r.stderr
+    assert "Traceback" not in err
+    assert not out.exists()
 
 
 def test_partly_finished_folder_keeps_its_cells(cli, in_process, tmp_path):
