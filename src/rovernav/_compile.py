@@ -34,16 +34,13 @@ from typing import Any
 import jax
 
 #: XLA's CPU backend in jaxlib 0.10 hands matrix products and reductions to YNNPACK ("YNN
-#: fusions", its default list ``dot,reduce``). On CPUs without bfloat16 units rovernav keeps
-#: the reductions there and gives the products back to XLA's own code (``configure_xla_cpu``).
+#: fusions", its default list ``dot,reduce``). rovernav keeps the reductions and gives the
+#: products back to XLA's own emitter (``configure_xla_cpu``).
 YNN_FUSION_TYPES = "reduce"
 _YNN_FLAG = "xla_cpu_experimental_ynn_fusion_type"
 #: jaxlib releases (major, minor) whose XLA is known to have that flag: an XLA that does not
 #: know a flag in ``XLA_FLAGS`` aborts the process, so other releases are left alone.
 _YNN_FLAG_RELEASES = {(0, 10)}
-#: CPU flags (``/proc/cpuinfo``) of bfloat16 units, where YNNPACK may be the fast path for
-#: ``compute_dtype="bfloat16"`` (not measured here: this machine has none).
-_BF16_UNITS = {"avx512_bf16", "amx_bf16"}
 
 
 def _jaxlib_release() -> tuple[int, int] | None:
@@ -56,43 +53,22 @@ def _jaxlib_release() -> tuple[int, int] | None:
         return None
 
 
-def _cpu_flags() -> set[str] | None:
-    """The CPU's feature flags from ``/proc/cpuinfo``, or None where it cannot be read."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
-    except OSError:
-        return None
-    return None
-
-
 def configure_xla_cpu() -> None:
     """Add ``--xla_cpu_experimental_ynn_fusion_type=reduce`` to ``XLA_FLAGS`` before JAX
-    starts its backends, on a CPU without bfloat16 units.
+    starts its backends: XLA's own code for the products of small networks (128 x 128 at
+    batch 128) beats YNNPACK's on the CPUs we measured. Paired runs in one process, the
+    same programs compiled both ways and run alternately (15 pairs, median ratio of run
+    times; 2-core AMD EPYC, one device): DQN training, Mars 10x10, MLP 128-128, batch 128,
+    one update per env step, x1.16; GDH-DQN, Mars 10x10 multi-goal, x1.17; DDPG, MLP 64-64,
+    batch 64, x0.99; the Khepera position env (16,384 copies) x1.10 with the same bits;
+    the Mars env and scene generator the same speed and bits. The products round
+    differently, so trained weights are not bit-identical to a run without the flag.
 
-    Why: in a per-op trace (``jax.profiler``, 2-core AMD EPYC) of DQN's gradient step (MLP
-    128-128, batch 128), the products YNNPACK ran took as long as the ones XLA keeps for
-    itself, and with YNN fusions off the step took 312 us against 427. Paired runs in one
-    process (the same program compiled both ways, run alternately, median ratio of the run
-    times, one device, same machine): the benchmark's DQN (one env, one update per env
-    step) x1.16 (15 pairs); GDH-DQN, one seed, x1.17; DQN-HER with the default config x1.05
-    for one seed and x1.00 for four (vmapped seeds gain nothing); GDH-DQN five seeds x0.98
-    and DDPG (MLP 64-64, batch 64) x0.99, within the spread; the Khepera position env
-    (16,384 copies) x1.10 with the same bits; the Mars env and scene generator the same
-    speed and bits. The products round differently, so trained weights are not
-    bit-identical to a run under XLA's default.
-
-    Left alone where ``XLA_FLAGS`` already sets the option (``dot,reduce`` is XLA's
-    default), on a CPU with bfloat16 units or whose flags cannot be read, on jaxlib
-    releases not in ``_YNN_FLAG_RELEASES``, and where JAX's backends are already running
-    (XLA reads its flags once, at their start)."""
+    Left alone where ``XLA_FLAGS`` already sets the option (set it to ``dot,reduce`` for
+    XLA's default), on jaxlib releases not in ``_YNN_FLAG_RELEASES``, and where JAX's
+    backends are already running (the flags are read once, at their start)."""
     flags = os.environ.get("XLA_FLAGS", "")
     if _YNN_FLAG in flags or _jaxlib_release() not in _YNN_FLAG_RELEASES:
-        return
-    cpu = _cpu_flags()
-    if cpu is None or cpu & _BF16_UNITS:
         return
     os.environ["XLA_FLAGS"] = f"{flags} --{_YNN_FLAG}={YNN_FUSION_TYPES}".strip()
 

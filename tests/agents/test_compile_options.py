@@ -58,7 +58,6 @@ def test_xla_flags_give_the_products_to_xla_and_keep_what_the_user_set(monkeypat
 
     flag = "--xla_cpu_experimental_ynn_fusion_type"
     monkeypatch.setattr(_compile, "_jaxlib_release", lambda: (0, 10))
-    monkeypatch.setattr(_compile, "_cpu_flags", lambda: {"fpu", "avx2"})
     monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
     _compile.configure_xla_cpu()
     assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=2 {flag}=reduce"
@@ -73,24 +72,11 @@ def test_xla_flags_give_the_products_to_xla_and_keep_what_the_user_set(monkeypat
     monkeypatch.delenv("XLA_FLAGS")
     _compile.configure_xla_cpu()
     assert "XLA_FLAGS" not in os.environ
-    # A CPU with bfloat16 units, or one whose flags cannot be read: XLA's default.
-    monkeypatch.setattr(_compile, "_jaxlib_release", lambda: (0, 10))
-    for cpu in ({"avx2", "avx512_bf16"}, {"amx_bf16"}, None):
-        monkeypatch.setattr(_compile, "_cpu_flags", lambda cpu=cpu: cpu)
-        _compile.configure_xla_cpu()
-        assert "XLA_FLAGS" not in os.environ, cpu
-    real = _compile._cpu_flags()  # this machine's: a set of names, or None off Linux
-    assert real is None or (isinstance(real, set) and all(isinstance(f, str) for f in real))
 
 
 def test_this_process_compiles_products_without_ynn_fusions():
     # rovernav was imported before JAX started (conftest, then the test modules), so its
     # flag is in force, unless the environment chose the option itself.
-    from rovernav import _compile
-
-    cpu = _compile._cpu_flags()
-    if cpu is None or cpu & _compile._BF16_UNITS:
-        pytest.skip("a CPU with bfloat16 units (or unreadable flags) keeps XLA's default")
     flags = os.environ.get("XLA_FLAGS", "")
     assert "--xla_cpu_experimental_ynn_fusion_type=" in flags, flags
     if "--xla_cpu_experimental_ynn_fusion_type=reduce" not in flags.split():
