@@ -27,51 +27,10 @@ is None there.
 
 from __future__ import annotations
 
-import os
 from functools import wraps
 from typing import Any
 
 import jax
-
-#: XLA's CPU backend in jaxlib 0.10 hands matrix products and reductions to YNNPACK ("YNN
-#: fusions", its default list ``dot,reduce``). rovernav keeps the reductions and gives the
-#: products back to XLA's own emitter (``configure_xla_cpu``).
-YNN_FUSION_TYPES = "reduce"
-_YNN_FLAG = "xla_cpu_experimental_ynn_fusion_type"
-#: jaxlib releases (major, minor) whose XLA is known to have that flag: an XLA that does not
-#: know a flag in ``XLA_FLAGS`` aborts the process, so other releases are left alone.
-_YNN_FLAG_RELEASES = {(0, 10)}
-
-
-def _jaxlib_release() -> tuple[int, int] | None:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        major, minor = version("jaxlib").split(".")[:2]
-        return int(major), int(minor)
-    except (PackageNotFoundError, ValueError):
-        return None
-
-
-def configure_xla_cpu() -> None:
-    """Add ``--xla_cpu_experimental_ynn_fusion_type=reduce`` to ``XLA_FLAGS`` before JAX
-    starts its backends: XLA's own code for the products of small networks (128 x 128 at
-    batch 128) beats YNNPACK's on the CPUs we measured. Paired runs in one process, the
-    same programs compiled both ways and run alternately (15 pairs, median ratio of run
-    times; 2-core AMD EPYC, one device): DQN training, Mars 10x10, MLP 128-128, batch 128,
-    one update per env step, x1.16; GDH-DQN, Mars 10x10 multi-goal, x1.17; DDPG, MLP 64-64,
-    batch 64, x0.99; the Khepera position env (16,384 copies) x1.10 with the same bits;
-    the Mars env and scene generator the same speed and bits. The products round
-    differently, so trained weights are not bit-identical to a run without the flag.
-
-    Left alone where ``XLA_FLAGS`` already sets the option (set it to ``dot,reduce`` for
-    XLA's default), on jaxlib releases not in ``_YNN_FLAG_RELEASES``, and where JAX's
-    backends are already running (the flags are read once, at their start)."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if _YNN_FLAG in flags or _jaxlib_release() not in _YNN_FLAG_RELEASES:
-        return
-    os.environ["XLA_FLAGS"] = f"{flags} --{_YNN_FLAG}={YNN_FUSION_TYPES}".strip()
-
 
 #: LLVM's optimisation level for run-once programs on the CPU.
 ONCE_LEVEL = 1

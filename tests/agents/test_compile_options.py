@@ -1,8 +1,6 @@
 """Run-once programs compiled with ``rovernav._compile.once_options`` give the same bits
 as at XLA's default optimisation level (the claim ``rovernav/_compile.py`` rests on)."""
 
-import os
-
 import jax
 import numpy as np
 import pytest
@@ -51,36 +49,3 @@ def test_jit_once_inside_a_trace_is_a_plain_jit():
     # calls the plain jitted function.
     np.testing.assert_array_equal(jax.jit(lambda y: f(y) - 1.0)(x), 2 * x)
     np.testing.assert_array_equal(jax.vmap(f)(x[:, None])[:, 0], 2 * x + 1)
-
-
-def test_xla_flags_give_the_products_to_xla_and_keep_what_the_user_set(monkeypatch):
-    from rovernav import _compile
-
-    flag = "--xla_cpu_experimental_ynn_fusion_type"
-    monkeypatch.setattr(_compile, "_jaxlib_release", lambda: (0, 10))
-    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
-    _compile.configure_xla_cpu()
-    assert os.environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=2 {flag}=reduce"
-    monkeypatch.delenv("XLA_FLAGS")
-    _compile.configure_xla_cpu()
-    assert os.environ["XLA_FLAGS"] == f"{flag}=reduce"
-    monkeypatch.setenv("XLA_FLAGS", f"{flag}=dot,reduce")  # the user's choice stays
-    _compile.configure_xla_cpu()
-    assert os.environ["XLA_FLAGS"] == f"{flag}=dot,reduce"
-    # A jaxlib whose XLA may not know the flag (XLA aborts on an unknown one): untouched.
-    monkeypatch.setattr(_compile, "_jaxlib_release", lambda: (0, 4))
-    monkeypatch.delenv("XLA_FLAGS")
-    _compile.configure_xla_cpu()
-    assert "XLA_FLAGS" not in os.environ
-
-
-def test_this_process_compiles_products_without_ynn_fusions():
-    # rovernav was imported before JAX started (conftest, then the test modules), so its
-    # flag is in force, unless the environment chose the option itself.
-    flags = os.environ.get("XLA_FLAGS", "")
-    assert "--xla_cpu_experimental_ynn_fusion_type=" in flags, flags
-    if "--xla_cpu_experimental_ynn_fusion_type=reduce" not in flags.split():
-        pytest.skip(f"the environment chose the YNN fusions: {flags!r}")
-    x = np.ones((128, 128), np.float32)
-    hlo = jax.jit(lambda a, b: a @ b).lower(x, x).compile().as_text()
-    assert " dot(" in hlo and "__ynn_fusion" not in hlo
