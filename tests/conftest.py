@@ -40,6 +40,21 @@ def cli():
     return run
 
 
+@pytest.fixture
+def cli_main(capsys):
+    """``rovernav ARGS`` through ``rovernav.cli.main`` in this process (the command's own
+    checks and messages without a process start): returns (exit code, stdout, stderr)."""
+    from rovernav.cli import main
+
+    def run(*args):
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return run
+
+
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: one worker per CPU this process may use (affinity and cgroup quota, not
     the host's count, which a container can hide), at most one per 3 GiB of memory, 8 at

@@ -132,7 +132,7 @@ def test_eval_run_and_controller_json(run_dir):
     assert d["success_rate"] == 1.0 and d["spl"] == 1.0 and d["episodes"] == 50
 
 
-def test_render_gif(run_dir, tmp_path, capsys):
+def test_render_gif(run_dir, tmp_path, cli_main):
     import imageio.v3 as iio
 
     # The run is rendered as a command; the controllers through ``rovernav.cli.main`` in
@@ -148,9 +148,7 @@ def test_render_gif(run_dir, tmp_path, capsys):
             r = rovernav("render", *args, "--out", out)
             assert r.returncode == 0, (args, r.stderr)
         else:
-            capsys.readouterr()
-            code = main(["render", *map(str, args), "--out", str(out)])
-            stdout, stderr = capsys.readouterr()
+            code, stdout, stderr = cli_main("render", *args, "--out", out)
             assert code in (0, None), (args, stderr)
             # The controllers reach their goals (the fixture's tiny run need not).
             assert "success" in stdout, stdout
@@ -216,15 +214,13 @@ def _bad_input_case(tmp_path, args):
 
 
 @pytest.mark.parametrize("args, needle", BAD)
-def test_bad_input_one_line_exit_2(args, needle, tmp_path, monkeypatch, capsys):
+def test_bad_input_one_line_exit_2(args, needle, tmp_path, monkeypatch, cli_main):
     # ``rovernav.cli.main`` in this process, from the folder a user would be in: the same
     # checks and message as the command (a process start per case would be most of the
     # time); the cases below also go through a real process start.
     out, before, full = _bad_input_case(tmp_path, args)
     monkeypatch.chdir(tmp_path)
-    capsys.readouterr()
-    code = main(full)
-    err = capsys.readouterr().err
+    code, _, err = cli_main(*full)
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
@@ -291,7 +287,7 @@ def test_unknown_config_key_in_file(tmp_path):
     assert not out.exists()
 
 
-def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path, monkeypatch, capsys):
+def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path, monkeypatch, cli_main):
     monkeypatch.chdir(tmp_path)  # in this process, as test_bad_input_one_line_exit_2
     f = tmp_path / "notes.txt"
     f.write_text("mine")
@@ -303,9 +299,7 @@ def test_an_output_path_that_cannot_be_written_is_one_line(tmp_path, monkeypatch
         (["render", "--env", ENV, "--controller", "astar", "--out", tmp_path / "d.gif"], "folder"),
         (["render", "--env", ENV, "--controller", "astar", "--out", f / "x.gif"], "a file"),
     ]:
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        err = capsys.readouterr().err
+        code, _, err = cli_main(*args)
         lines = err.strip().splitlines()
         assert code == 2 and len(lines) == 1 and needle in lines[0], (args, err)
     assert f.read_text() == "mine" and not any((tmp_path / "d.gif").iterdir())

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from rovernav.agents.common.driver import UserError
-from rovernav.cli import main
 from rovernav.controllers import make_controller
 from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, PositionEnv
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
@@ -210,14 +209,6 @@ def test_separate_runs_are_the_authors_three_target_form(study):
     assert "- three-separate, free arena: DDPG / DQN / best classical" in text
 
 
-def _main(capsys, *args):
-    """``rovernav ARGS`` through ``rovernav.cli.main`` in this process (the command's own
-    checks and message; the CLI tests run such cases as a real command too)."""
-    capsys.readouterr()
-    code = main([str(a) for a in args])
-    return code, capsys.readouterr().err
-
-
 @pytest.mark.parametrize(
     "overrides, what",
     [
@@ -227,9 +218,9 @@ def _main(capsys, *args):
         (["test_radius=0.45"], "overlaps test target"),
     ],
 )
-def test_cli_refuses_obstacles_on_the_start_or_a_target(capsys, overrides, what):
-    code, err = _main(
-        capsys,
+def test_cli_refuses_obstacles_on_the_start_or_a_target(cli_main, overrides, what):
+    # In this process (the CLI tests run such cases as a real command too).
+    code, _, err = cli_main(
         "eval",
         "--env",
         "rovernav/KheperaPositionContinuous-Obstacles-v0",
@@ -246,9 +237,9 @@ def test_cli_refuses_obstacles_on_the_start_or_a_target(capsys, overrides, what)
     assert what in lines[0]
 
 
-def test_cli_reproduce_refuses_bad_seeds(capsys, tmp_path):
+def test_cli_reproduce_refuses_bad_seeds(cli_main, tmp_path):
     args = ("reproduce", "position-control", "--quick", "--seeds", "0", "--out", tmp_path)
-    code, err = _main(capsys, *args)
+    code, _, err = cli_main(*args)
     assert code == 2
     assert err.strip().splitlines() == ["rovernav: error: --seeds must be >= 1, got 0"]
     assert not any(tmp_path.iterdir())

@@ -94,17 +94,13 @@ def test_cells_trained_with_other_settings_are_refused_untouched(in_process, tmp
         (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT", True),
     ],
 )
-def test_bad_input_one_line_exit_2(cli, capsys, tmp_path, args, needle, as_command):
+def test_bad_input_one_line_exit_2(cli, cli_main, tmp_path, args, needle, as_command):
     out = tmp_path / "out"
     if as_command:
         r = cli(*args, "--out", out)
         code, err = r.returncode, r.stderr
     else:
-        from rovernav.cli import main
-
-        capsys.readouterr()
-        code = main([*args, "--out", str(out)])
-        err = capsys.readouterr().err
+        code, _, err = cli_main(*args, "--out", out)
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rovernav: error:") and needle in lines[0]

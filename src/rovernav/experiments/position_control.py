@@ -625,15 +625,11 @@ def _miss(arena, method, seed, task, what, tr) -> dict[str, Any]:
 
 
 def load_policy(cell_dir: Path):
-    """The trained agent of a finished cell and its seeds' actor / Q-network params.
+    """The trained agent of a finished cell and its seeds' actor / Q-network params
+    (``driver.load_run``)."""
+    from rovernav.agents.common.driver import load_run
 
-    As ``driver.load_run`` (the env and scene bank of a bank-size-1 ``prepare``).
-    """
-    from rovernav.agents.common.driver import Run, RunConfig
-
-    rc = RunConfig(**json.loads((cell_dir / "config.json").read_text()))
-    run = Run(rc)
-    state, _ = run.restore(cell_dir)
+    run, state, _ = load_run(cell_dir)
     return run.agent, state.params
 
 

@@ -23,7 +23,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from rovernav._compile import once_options
+from rovernav._compile import jit_once
 from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
 from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
@@ -113,15 +113,14 @@ def over_seeds(fn, seeds: int, max_devices: int | None = None, once: bool = Fals
     reproducible in distribution, not bit for bit.
 
     ``once``: a program the run executes once or a few times (``init``, an evaluation),
-    compiled with ``rovernav._compile.once_options``."""
+    jitted by ``rovernav._compile.jit_once``."""
     vfn = jax.vmap(fn)
     mesh = seed_mesh(seeds, max_devices)
-    opts = once_options() if once else None
+    jit = jit_once if once else jax.jit
     if mesh is None:
-        return jax.jit(vfn, compiler_options=opts)
+        return jit(vfn)
     spec = PartitionSpec("seeds")
-    sharded = jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
-    return jax.jit(sharded, compiler_options=opts)
+    return jit(jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
 
 
 class Run:
