@@ -3,6 +3,7 @@
 import csv
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,3 +196,46 @@ def test_paper_claims_checked_by_hand():
         "- multi-goal 20x20: GDH-DQN greedy success 75.0 % against the paper's highest 93 %: "
         "short by 18.0 points",
     ]
+
+
+def test_study_compilation_cache_is_used_and_closed_after(tmp_path):
+    # A user's reproduction (no cache folder of their own) shares one temporary cache
+    # between its cells. It must be the one written to, and once it is deleted nothing may
+    # try to write there: JAX keeps the cache it opened at the first compile, and the study's
+    # test runs after its cells warned "Error writing persistent compilation cache entry".
+    import warnings
+
+    import jax
+    import jax.numpy as jnp
+    from jax.experimental.compilation_cache import compilation_cache
+
+    from rovernav.experiments.runner import _shared_compilation_cache
+
+    before = {
+        k: getattr(jax.config, k)
+        for k in (
+            "jax_compilation_cache_dir",
+            "jax_persistent_cache_min_compile_time_secs",
+            "jax_persistent_cache_min_entry_size_bytes",
+        )
+    }
+    x = jnp.arange(7.0)
+    jax.jit(lambda v: v + 1)(x)  # the suite's own cache is open (conftest), as a user's is
+    try:
+        jax.config.update("jax_compilation_cache_dir", None)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        with _shared_compilation_cache():
+            tmp = jax.config.jax_compilation_cache_dir
+            assert tmp
+            jax.jit(lambda v: jnp.sin(v) * 3.25 + 0.5)(x).block_until_ready()
+            assert any(p.name.endswith("-cache") for p in Path(tmp).iterdir())
+        assert jax.config.jax_compilation_cache_dir is None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            jax.jit(lambda v: jnp.cos(v) * 1.75 - 0.25)(x).block_until_ready()
+        assert not [w for w in caught if "compilation cache" in str(w.message)]
+    finally:
+        for k, v in before.items():
+            jax.config.update(k, v)
+        compilation_cache.reset_cache()

@@ -268,16 +268,26 @@ def _shared_compilation_cache():
     """Cells of one study compile several identical programs (the scene generator and the
     test scenes of a scene size are the same for every agent); JAX's persistent compilation
     cache in a temporary folder lets the later cells load them instead of compiling again.
-    Left alone where the user has set a cache folder of their own."""
+    Left alone where the user has set a cache folder of their own.
+
+    JAX opens its cache once, at the first compile, and keeps it open whatever the config
+    says later: without ``reset_cache`` on the way out, every compile after the study's
+    cells (the test runs, another study in the same process) warned that it could not write
+    into the deleted folder, and on the way in a cache already checked (and found off)
+    would not be opened at all."""
+    from jax.experimental.compilation_cache import compilation_cache
+
     if jax.config.jax_compilation_cache_dir:
         yield
         return
     with tempfile.TemporaryDirectory(prefix="rovernav-xla-") as tmp:
         jax.config.update("jax_compilation_cache_dir", tmp)
+        compilation_cache.reset_cache()
         try:
             yield
         finally:
             jax.config.update("jax_compilation_cache_dir", None)
+            compilation_cache.reset_cache()
 
 
 def _run_in_process(todo, out, progress, log, walls) -> None:
