@@ -95,6 +95,22 @@ def test_list_json():
     assert "gdh-dqn" in d["agents"] and "gdh-dqn" in d["studies"]
 
 
+def test_list_table_prints_every_name_whole(cli_main):
+    # Not a terminal: rich lays the tables out 80 columns wide, where a plain column of the
+    # longest env id was cut to "rovernav/KheperaPositionConti…". Names are what a user
+    # copies into a command; only the descriptions may wrap.
+    from rovernav.agents import AGENTS
+    from rovernav.cli import STUDIES
+    from rovernav.controllers import CONTROLLERS
+    from rovernav.envs.gym import ENV_SPECS
+
+    code, out, _ = cli_main("list")
+    assert code == 0 and "…" not in out
+    cells = {c.strip() for line in out.splitlines() for c in line.split("│")}
+    for name in [*ENV_SPECS, *AGENTS, *CONTROLLERS, *STUDIES]:
+        assert name in cells, name
+
+
 def test_help_on_every_command(capsys):
     # In this process (an interpreter start per command costs more than the help itself);
     # `rovernav list --json` above and the run fixture go through a real process start.

@@ -172,19 +172,23 @@ def cmd_list(a: List) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title="rovernav")
-    t.add_column("kind")
-    t.add_column("name")
-    t.add_column("what")
-    for k, s in ENV_SPECS.items():
-        t.add_row("env", k, s.description)
-    for k, s in AGENTS.items():
-        t.add_row("agent", k, s.description)
-    for k, d in CONTROLLERS.items():
-        t.add_row("controller", k, d)
-    for k, (_, d) in STUDIES.items():
-        t.add_row("study", k, d)
-    Console().print(t)
+    console = Console()
+    sections = {
+        "env ids (gymnasium.make, rovernav train ENV)": {
+            k: s.description for k, s in ENV_SPECS.items()
+        },
+        "agents (rovernav train ENV AGENT)": {k: s.description for k, s in AGENTS.items()},
+        "controllers (rovernav eval --controller NAME)": dict(CONTROLLERS),
+        "studies (rovernav reproduce STUDY)": {k: d for k, (_, d) in STUDIES.items()},
+    }
+    for title, rows in sections.items():
+        t = Table(title=title, title_justify="left")
+        # A name is what a user copies into a command: never cut; the description wraps.
+        t.add_column("name", no_wrap=True)
+        t.add_column("what")
+        for k, d in rows.items():
+            t.add_row(k, d)
+        console.print(t)
     return 0
 
 
