@@ -114,12 +114,23 @@ def test_list_table_prints_every_name_whole(cli_main):
 def test_help_on_every_command(capsys):
     # In this process (an interpreter start per command costs more than the help itself);
     # `rovernav list --json` above and the run fixture go through a real process start.
-    for cmd in ("list", "train", "eval", "render", "plot", "reproduce"):
+    # The usage line names the positional arguments as the README does, not "STR STR".
+    usage = {
+        "list": "",
+        "train": "ENV AGENT",
+        "eval": "",
+        "render": "",
+        "plot": "RUN [RUN ...]",
+        "reproduce": "STUDY",
+    }
+    for cmd, names in usage.items():
         capsys.readouterr()
         with pytest.raises(SystemExit) as e:
             main([cmd, "--help"])
         assert e.value.code in (0, None), cmd
-        assert "usage" in capsys.readouterr().out.lower(), cmd
+        first = capsys.readouterr().out.splitlines()[0]
+        assert first.startswith(f"usage: rovernav {cmd} ") and names in first, first
+        assert "STR" not in first, first
 
 
 def test_train_writes_the_run(run_dir):

@@ -12,7 +12,7 @@ import sys
 from contextlib import redirect_stderr
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import tyro
 
@@ -31,9 +31,9 @@ class List:
 class Train:
     """Train an agent on an env, several seeds at once, into an output folder."""
 
-    env: tyro.conf.Positional[str]
+    env: tyro.conf.Positional[Annotated[str, tyro.conf.arg(metavar="ENV")]]
     """Env id, e.g. rovernav/Mars-10x10-v0 (see `rovernav list`)."""
-    agent: tyro.conf.Positional[str]
+    agent: tyro.conf.Positional[Annotated[str, tyro.conf.arg(metavar="AGENT")]]
     """Agent name, e.g. dqn-her."""
     seeds: int | None = None
     """Independent seeds, trained together (vmapped); default 1 (with --resume: the run's)."""
@@ -99,7 +99,7 @@ class Render:
 class Plot:
     """Plot the training curves of one or more runs: mean over seeds with a 95 % band."""
 
-    runs: tyro.conf.Positional[tuple[Path, ...]]
+    runs: tyro.conf.Positional[Annotated[tuple[Path, ...], tyro.conf.arg(metavar="RUN [RUN ...]")]]
     """Folders written by `rovernav train` (one panel per env id, one line per run)."""
     out: Path
     """The PNG to write."""
@@ -113,7 +113,7 @@ class Plot:
 class Reproduce:
     """Reproduce a paper's study: every table, with the paper's figures beside ours."""
 
-    study: tyro.conf.Positional[str]
+    study: tyro.conf.Positional[Annotated[str, tyro.conf.arg(metavar="STUDY")]]
     """Study name: gdh-dqn or position-control (see `rovernav list`)."""
     quick: bool = False
     """Fewer seeds and steps, same code path (a few minutes)."""
@@ -539,6 +539,16 @@ def _short_tyro_error(text: str) -> str:
     return text[:200] or "invalid arguments (see rovernav --help)"
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush into a closed pipe
+    does not print a second error (Python's documented way, `signal` docs, SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, io.UnsupportedOperation):
+        pass  # stdout is not a file descriptor (captured in a test): nothing to flush
+
+
 def main(argv: list[str] | None = None) -> int:
     from rovernav.agents.common.driver import UserError
 
@@ -552,6 +562,9 @@ def main(argv: list[str] | None = None) -> int:
     except (CliError, UserError) as e:
         print(f"rovernav: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `rovernav list | head`: the reader left; say nothing more
+        _silence_stdout()
+        return 141
     except OSError as e:  # a file system error the checks above did not foresee
         where = f": {e.filename}" if e.filename else ""
         print(f"rovernav: error: {e.strerror or e}{where}", file=sys.stderr)
