@@ -54,13 +54,19 @@ def run_dir(tmp_path_factory):
         out,
         "--episodes",
         50,
-        "--quiet",
         *TINY[:3],
         "--set",
         *TINY[3:],
     )
     assert r.returncode == 0, r.stderr
     assert "greedy evaluation" in r.stdout
+    # Not a terminal: one whole line per chunk on stderr instead of a bar cut to 80 columns.
+    lines = [x for x in r.stderr.splitlines() if x.startswith(f"dqn-her on {ENV}: chunk ")]
+    n = len(lines)  # 2,000 steps in chunks of 1,000
+    assert n >= 2 and [x.split("chunk ")[1].split(",")[0] for x in lines] == [
+        f"{i}/{n}" for i in range(1, n + 1)
+    ], r.stderr
+    assert "train success" in lines[-1] and "…" not in r.stderr
     return out
 
 

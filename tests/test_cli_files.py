@@ -304,7 +304,7 @@ def test_resume_with_settings_valid_only_together(capsys, tmp_path):
     out = tmp_path / "r"
     args = ["train", ENV, "dqn", "--out", out, "--episodes", "20", "--quiet", *TINY]
     args += ["--env-set", "min_goal_dist=2", "max_goal_dist=4"]
-    assert run_cli(capsys, *args)[0] == 0
+    assert run_cli(capsys, *args) == (0, [])  # --quiet: no progress lines either
     code, err = run_cli(capsys, *args, "--resume")
     assert code == 0, err
 

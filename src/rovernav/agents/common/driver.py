@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import sys
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -497,6 +498,9 @@ def train(
 
     t0 = time.perf_counter()
     stop = n_chunks if max_chunks is None else min(n_chunks, start_chunk + max_chunks)
+    # Into a log file (a cluster job, `> log 2>&1`) a bar is drawn once, at the end, cut to
+    # 80 columns; there each chunk gets one whole line instead.
+    log_lines = progress and not console.is_terminal
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -504,7 +508,7 @@ def train(
         TextColumn("{task.fields[info]}"),
         TimeElapsedColumn(),
         console=console,
-        disable=not progress,
+        disable=not progress or log_lines,
         transient=False,
     ) as bar:
         task = bar.add_task(
@@ -524,6 +528,13 @@ def train(
             rates = [r["success_rate"] for r in rows if np.isfinite(r["success_rate"])]
             sr = np.mean(rates) if rates else float("nan")  # nan: no episode ended
             bar.update(task, advance=1, info=f"train success {sr:.2f}")
+            if log_lines:
+                print(
+                    f"{rc.agent} on {rc.env_id}: chunk {c + 1}/{n_chunks}, "
+                    f"train success {sr:.2f}, {wall:.1f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
     wall = elapsed0 + time.perf_counter() - t0
     if stop < n_chunks:
         return {"stopped_at_chunk": stop - 1, "wall_clock_s": wall}
