@@ -93,6 +93,18 @@ def test_study_writes_every_table_and_figure(study):
     assert all(x["method"] in pc.LEARNED for x in result["misses"])
 
 
+def test_console_tables_cut_nothing(study, capsys):
+    # Printed into a log (80 columns, not a terminal) the method names were cut to
+    # "Villela-B…": names stay whole, figures wrap at their spaces.
+    _, result, _, _ = study
+    capsys.readouterr()
+    pc.print_tables(result["rows"], result["misses"])
+    out = capsys.readouterr().out
+    assert "…" not in out
+    for name in ("Villela-Braitenberg", "IPC-Braitenberg", "DDPG", "ITAE"):
+        assert f"│ {name} " in out, name
+
+
 def test_fastest_discrete_run_against_the_dubins_closed_form(study):
     from rovernav.envs.position import TEST_BEARINGS_DEG
 

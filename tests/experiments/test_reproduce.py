@@ -239,3 +239,24 @@ def test_study_compilation_cache_is_used_and_closed_after(tmp_path):
         for k, v in before.items():
             jax.config.update(k, v)
         compilation_cache.reset_cache()
+
+
+def test_gdh_console_tables_cut_nothing(capsys):
+    # 80 columns (a log file): the multi-goal headers were cut to "collisio…", "greedy_s…".
+    from rovernav.experiments import gdh_dqn
+
+    cell_list = gdh_dqn.cells(2, True)
+    metrics = ["highest", "average", "collision_at_best", "timeout_at_best", "greedy_success"]
+    rows = [
+        {"table": c.table, "env": gdh_dqn.size_of(c.env_id), "agent": c.agent}
+        | {"metric": m, "seed": str(s), "value": 1.0}
+        for c in cell_list
+        for m in metrics
+        for s in range(2)
+    ]
+    capsys.readouterr()
+    gdh_dqn.print_tables(rows, cell_list)
+    out = capsys.readouterr().out
+    assert "…" not in out and "100.0" in out
+    for word in ("collision", "timeout", "greedy", "dqn-shape", "gdh-dqn", "20x30"):
+        assert word in out, word

@@ -405,8 +405,11 @@ def print_tables(rows, cell_list: list[Cell]) -> None:
             c for c in cols if c in ("highest", "average", "collision_at_best", "timeout_at_best")
         ]
         t = Table(title=f"{NAME} {table}: ours, mean of seeds (paper), %")
+        # Nothing is cut to "…" at 80 columns (a log file): headers wrap at their spaces,
+        # scene and agent stay whole.
         for h in ["scene", "agent", *cols, "greedy_success"]:
-            t.add_column(h.replace("_at_best", "@best"), justify="right")
+            name = h.replace("_at_best", " at best").replace("_", " ")
+            t.add_column(name, justify="right", no_wrap=h in ("scene", "agent"), overflow="fold")
         for c in cell_list:
             if c.table != table:
                 continue

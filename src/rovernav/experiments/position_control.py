@@ -1215,8 +1215,10 @@ def print_tables(rows, misses) -> None:
     console = Console()
     for title, (header, body) in build_tables(rows).items():
         t = Table(title=f"{title}: ours (paper)")
-        for h in header:
-            t.add_column(h)
+        # Nothing is cut to "…" at 80 columns (a log file): the method or index name
+        # stays whole and the figures wrap at their spaces.
+        for i, h in enumerate(header):
+            t.add_column(h, no_wrap=i == 0, overflow="fold")
         for row in body:
             t.add_row(*row)
         console.print(t)
