@@ -244,3 +244,49 @@ def test_only_goal_worlds_have_compute_reward():
         goal = isinstance(env.observation_space, gym.spaces.Dict)
         assert hasattr(env.unwrapped, "compute_reward") == goal, env_id
         env.close()
+
+
+def test_make_takes_env_parameters_as_keywords():
+    # Constructor keywords build the env, the others are its runtime params, validated as
+    # the CLI's --density / --env-set are.
+    e = gym.make("rovernav/Mars-10x10-v0", density=0.0, max_steps=7)
+    assert (float(e.unwrapped.params.density), int(e.unwrapped.params.max_steps)) == (0.0, 7)
+    obs, _ = e.reset(seed=3)
+    assert obs["observation"][:25].sum() == sum(  # empty map: only off-map cells blocked
+        not (0 <= r < 10 and 0 <= c < 10)
+        for r in range(int(obs["achieved_goal"][0]) - 2, int(obs["achieved_goal"][0]) + 3)
+        for c in range(int(obs["achieved_goal"][1]) - 2, int(obs["achieved_goal"][1]) + 3)
+    )
+    for _ in range(7):
+        *_, term, trunc, info = e.step(0)
+        if term or trunc:
+            break
+    assert term or trunc  # at most 7 steps
+    small = gym.make("rovernav/Mars-10x10-v0", height=4, width=6)
+    assert small.unwrapped.env.height == 4 and small.unwrapped.env.width == 6
+    v = gym.make_vec(
+        "rovernav/Mars-20x20-v0", num_envs=3, vectorization_mode="vector_entry_point", density=0.1
+    )
+    assert float(v.params.density) == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize(
+    "kw, error, needle",
+    [
+        ({"density": 1.5}, ValueError, "density must be in [0, 1)"),
+        ({"foo": 1}, TypeError, "unknown keyword 'foo'"),
+        ({"density": 0.2, "params": "p"}, ValueError, "not both"),
+    ],
+)
+def test_make_refuses_bad_keywords_by_name(kw, error, needle):
+    if "params" in kw:
+        kw = {**kw, "params": MarsEnv(10, 10).default_params}
+    with pytest.raises(error) as e:
+        gym.make("rovernav/Mars-10x10-v0", **kw)
+    assert needle in str(e.value)
+
+
+@pytest.mark.parametrize("n", [0, -2, 1.5, True])
+def test_vector_env_refuses_bad_num_envs(n):
+    with pytest.raises(ValueError, match="num_envs must be an integer >= 1"):
+        gym.make_vec("rovernav/Mars-10x10-v0", num_envs=n, vectorization_mode="vector_entry_point")

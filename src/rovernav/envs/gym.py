@@ -6,6 +6,8 @@ works; so does ``gymnasium.make("rovernav:rovernav/Mars-10x10-v0")`` without the
 
 from __future__ import annotations
 
+import functools
+import inspect
 from dataclasses import dataclass
 from typing import Any
 
@@ -212,6 +214,8 @@ class GymVectorEnv(VectorEnv):
 
     def __init__(self, env: Env, num_envs: int, params: Any = None, render_mode: str | None = None):
         _check_render_mode(render_mode)
+        if not _is_int(num_envs) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.env = env
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
@@ -355,8 +359,45 @@ def make_env(env_id: str, **overrides) -> Env:
     return ENV_SPECS[env_id].make(**overrides)
 
 
+@functools.cache
+def _constructor_args(spec_id: str) -> frozenset[str]:
+    """The keywords the functional env's constructor takes (static: shapes, options)."""
+    cls = type(ENV_SPECS[spec_id].make())
+    names = inspect.signature(cls.__init__).parameters
+    return frozenset(k for k in names if k != "self")
+
+
+def _env_and_params(spec_id: str, params: Any, kw: dict) -> tuple[Env, Any]:
+    """``gymnasium.make(id, **kw)``: a keyword the env's constructor takes builds the env
+    (``height``, ``n_goals``, ``obstacles`` ...); any other is one of its runtime params
+    (``density``, ``max_steps`` ...), typed and validated by ``env.make_params`` as the CLI's
+    ``--density`` and ``--env-set`` are. ``params=`` gives a whole params object instead."""
+    if spec_id not in ENV_SPECS:
+        raise KeyError(f"unknown env id {spec_id!r}")
+    ctor = _constructor_args(spec_id)
+    env = make_env(spec_id, **{k: v for k, v in kw.items() if k in ctor})
+    runtime = {k: v for k, v in kw.items() if k not in ctor}
+    if not runtime:
+        return env, params
+    if params is not None:
+        raise ValueError(
+            f"{spec_id}: give env parameters either as params= or as keywords "
+            f"({', '.join(sorted(runtime))}), not both"
+        )
+    base = env.default_params
+    unknown = sorted(set(runtime) - set(base.__dataclass_fields__))
+    if unknown:
+        settable = sorted(k for k in base.__dataclass_fields__ if getattr(base, k) is not None)
+        raise TypeError(
+            f"{spec_id}: unknown keyword {unknown[0]!r} (constructor: "
+            f"{', '.join(sorted(ctor))}; env parameters: {', '.join(settable)})"
+        )
+    return env, env.make_params(**runtime)
+
+
 def _gym_entry(spec_id: str, render_mode: str | None = None, params: Any = None, **kw):
-    return gym_env(make_env(spec_id, **kw), params=params, render_mode=render_mode)
+    env, params = _env_and_params(spec_id, params, kw)
+    return gym_env(env, params=params, render_mode=render_mode)
 
 
 # gymnasium.make reads the entry point's render modes: with them it wraps the env for
@@ -367,9 +408,8 @@ _gym_entry.metadata = GymEnv.metadata
 def _gym_vector_entry(
     spec_id: str, num_envs: int = 1, params: Any = None, render_mode: str | None = None, **kw
 ):
-    return GymVectorEnv(
-        make_env(spec_id, **kw), num_envs=num_envs, params=params, render_mode=render_mode
-    )
+    env, params = _env_and_params(spec_id, params, kw)
+    return GymVectorEnv(env, num_envs=num_envs, params=params, render_mode=render_mode)
 
 
 def register_all() -> None:
