@@ -59,7 +59,8 @@ class Train:
 
 @dataclass
 class Eval:
-    """Evaluate a trained run (greedy) or a controller on fresh scenes."""
+    """Evaluate a trained run (greedy) or a controller on fresh scenes (on the Khepera ids
+    also on the paper's eight test targets: time, ISE, IAE, ITSE, ITAE)."""
 
     run: Path | None = None
     """A folder written by `rovernav train`."""
@@ -312,16 +313,58 @@ def cmd_eval(a: Eval) -> int:
         run.rc.eval_episodes = a.episodes
         per_seed = run.evaluate(state)
         result = {**mean_metrics(per_seed), "per_seed": per_seed}
-        label = f"{run.rc.agent} ({run.rc.seeds} seeds)"
+        label = f"{run.rc.agent} ({run.rc.seeds} seed{'s' if run.rc.seeds != 1 else ''})"
+        env, protocol_args = run.env, (run.agent.policy(), state.params, run.rc.seeds)
     else:
         env, params, pol = _controller(a.env, a.controller, _env_overrides(a.density, a.env_set))
         result = evaluate_policy(env, params, pol, None, a.episodes)
         label = a.controller
+        protocol_args = (pol, None, 1)
+    if _is_position_env(env):
+        from rovernav.experiments.position_control import test_protocol
+
+        result["test_targets"] = test_protocol(env, *protocol_args)
     if a.json:
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
         _print_table("evaluation on fresh scenes", {label: result})
+        if "test_targets" in result:
+            _print_protocol(label, result["test_targets"])
     return 0
+
+
+def _is_position_env(env) -> bool:
+    from rovernav.envs.position import PositionEnv
+
+    return isinstance(env, PositionEnv)
+
+
+def _print_protocol(label: str, res: dict) -> None:
+    """The Khepera test protocol (``position_control.test_protocol``) as a table."""
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(
+        title="test targets (Quiroga et al. 2022): each of the 8 at 0.95 m, from the centre, "
+        "heading 0; time and indices: mean over the targets reached"
+    )
+    t.add_column("policy", no_wrap=True)
+    for c in ["reached", "time (s)", "ISE", "IAE", "ITSE", "ITAE"]:
+        t.add_column(c, justify="right")
+
+    def row(name, m):
+        def num(k):
+            return "-" if m[k] != m[k] else f"{m[k]:.2f}"
+
+        keys = ("time", "ise", "iae", "itse", "itae")
+        t.add_row(name, f"{100 * m['reached']:.1f} %", *(num(k) for k in keys))
+
+    per = res["per_seed"]
+    if len(per) > 1:
+        for p in per:
+            row(f"seed {p['seed']}", p)
+    row(label if len(per) == 1 else "mean", res["mean"])
+    Console().print(t)
 
 
 def cmd_render(a: Render) -> int:

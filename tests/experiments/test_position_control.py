@@ -2,6 +2,7 @@
 computation, and the CLI's refusal of an obstacle layout on the start or a target."""
 
 import csv
+import json
 import math
 
 import jax
@@ -195,6 +196,28 @@ def test_classical_indices_equal_a_direct_computation(study):
         total = _value(rows, "three-targets", "obstacles", "ipc-braitenberg", f"total_{k}")
         assert total == pytest.approx(ind["total"][k], rel=tol)
     assert len(SEQUENCE_BEARINGS_DEG) == 3
+
+
+@pytest.mark.parametrize(
+    "env_id, controller, arena",
+    [
+        ("rovernav/KheperaPositionContinuous-v0", "ipc", "free"),
+        ("rovernav/KheperaPositionContinuous-Obstacles-v0", "villela-braitenberg", "obstacles"),
+    ],
+)
+def test_eval_gives_the_studys_test_protocol(study, cli_main, env_id, controller, arena):
+    # `rovernav eval` on a Khepera id runs the study's single-target test protocol: the
+    # same reached fraction, time and indices as the study's table row for that method,
+    # through a program of its own (one policy, one arena).
+    rows = study[3]
+    code, out, err = cli_main("eval", "--env", env_id, "--controller", controller, "--json")
+    assert code == 0, err
+    res = json.loads(out)["test_targets"]
+    assert len(res["targets_deg"]) == 8 and len(res["per_seed"]) == 1
+    assert res["mean"]["reached"] == _value(rows, "one-target", arena, controller, "reached")
+    for k in INDEX_KEYS:
+        study_value = _value(rows, "one-target", arena, controller, k)
+        assert res["mean"][k] == pytest.approx(study_value, rel=1e-4), k
 
 
 def test_separate_runs_are_the_authors_three_target_form(study):

@@ -702,6 +702,48 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
 
 
+def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
+    """The paper's single-target test of one policy on ``env``'s own arena, as the study
+    runs it (``evaluate_methods``): each of the eight 0.95 m test targets
+    (``TEST_BEARINGS_DEG``) as its own run from the centre, heading 0, ``TEST_MAX_STEPS``
+    steps; time to the target and IAE, ISE, ITAE, ITSE of d(t) (``evaluation.indices``),
+    means over the targets reached before any collision.
+
+    ``policy_params``: leaves with a leading axis of ``n_policies`` (a run's seeds), or None
+    for a controller. Returns ``{"targets_deg", "per_seed": [{"seed", "reached", "time",
+    ...}], "mean": {...}}``: ``reached`` is the fraction of the eight targets, the indices
+    are each seed's mean over the targets it reached, and ``mean`` is over the seeds that
+    reached any (the study's tables). ``rovernav eval`` prints it for the Khepera ids."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG, PositionEnv
+
+    if not isinstance(env, PositionEnv):
+        raise ValueError(f"the test protocol is for the Khepera position envs, not {env.name}")
+    test_env = PositionEnv(
+        continuous=env.continuous,
+        obstacles=env.layout if env.layout is not None else False,
+        n_targets=1,
+        wall_half=env.wall_half,
+    )
+    params = test_env.test_params()
+    scenes = jax.tree.map(lambda a: a[None], params.scene)  # one arena: the env's own
+    if policy_params is None:  # a controller: no params; one entry on the policy axis
+        inner = policy
+        policy = dataclasses.replace(inner, init=lambda key, _: inner.init(key, None))
+        policy_params, n_policies = jnp.zeros((1,), jnp.int32), 1
+    pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)
+    res = run_tests(test_env, params, scenes, policy, pp, len(TEST_BEARINGS_DEG))
+    dt = float(params.dt)
+    per_seed = []
+    for i in range(n_policies):
+        tr = {k: v[0, i] for k, v in res.items()}
+        rows, _ = one_target_rows("test", "policy", i, tr, TEST_BEARINGS_DEG, dt)
+        by = {r["metric"]: r["value"] for r in rows if r["table"] == "one-target"}
+        per_seed.append({"seed": i, "reached": by["reached"], **{k: by[k] for k in INDEX_KEYS}})
+    mean = {k: finite_mean([p[k] for p in per_seed]) for k in ("reached", *INDEX_KEYS)}
+    bearings = [float(b) for b in TEST_BEARINGS_DEG]
+    return {"targets_deg": bearings, "per_seed": per_seed, "mean": mean}
+
+
 #: Table of the diagnostic tour without walls (``bare_tour_rows``).
 NO_WALLS = "three-targets-no-walls"
 
