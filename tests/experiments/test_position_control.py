@@ -6,6 +6,7 @@ import json
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -218,6 +219,56 @@ def test_eval_gives_the_studys_test_protocol(study, cli_main, env_id, controller
     for k in INDEX_KEYS:
         study_value = _value(rows, "one-target", arena, controller, k)
         assert res["mean"][k] == pytest.approx(study_value, rel=1e-4), k
+
+
+@pytest.mark.parametrize("arena, method", [("free", "dqn"), ("obstacles", "ddpg")])
+def test_eval_of_a_run_gives_its_seeds_test_protocol(study, cli_main, arena, method):
+    # A trained cell through `rovernav eval --run`: DQN's held choices and DDPG's actor
+    # drive the same protocol; per seed the study's row.
+    out, _, _, rows = study
+    cell = pc.cell_of(pc.cells(1, True), method, arena)
+    code, text, err = cli_main("eval", "--run", out / "cells" / cell.name, "--json")
+    assert code == 0, err
+    res = json.loads(text)["test_targets"]
+    assert [p["seed"] for p in res["per_seed"]] == [0]
+    got = res["per_seed"][0]
+
+    def same(ours, study_value):
+        return (ours is None and math.isnan(study_value)) or ours == pytest.approx(
+            study_value, rel=1e-4
+        )
+
+    assert got["reached"] == _value(rows, "one-target", arena, method, "reached")
+    for k in INDEX_KEYS:
+        assert same(got[k], _value(rows, "one-target", arena, method, k)), k
+    # Target by target (this tiny budget reaches few: how each run ended is compared too).
+    assert [t["bearing_deg"] for t in got["targets"]] == res["targets_deg"]
+    for t in got["targets"]:
+        b = f"{t['bearing_deg']:g}"
+        assert t["collision"] == bool(_value(rows, "one-target", arena, method, f"collision@{b}"))
+        assert t["reached"] == (t["time"] is not None)
+        for k in INDEX_KEYS:
+            assert same(t[k], _value(rows, "one-target", arena, method, f"{k}@{b}")), (b, k)
+
+
+def test_test_protocol_keeps_each_seed_apart():
+    # Two "seeds" that are two controllers (a policy picked by its params): each seed's
+    # figures must be that controller's own, target by target.
+    env = PositionEnv(continuous=True, obstacles=True)
+    names = ["villela-braitenberg", "ipc-braitenberg"]
+    ctrls = [make_controller(n, env, env.default_params) for n in names]
+    both = pc.test_protocol(env, pc.switch_policy(ctrls), jnp.arange(2, dtype=jnp.int32), 2)
+    assert [p["seed"] for p in both["per_seed"]] == [0, 1]
+    for i, c in enumerate(ctrls):
+        alone = pc.test_protocol(env, c, None, 1)["per_seed"][0]
+        got = both["per_seed"][i]
+        assert got["reached"] == alone["reached"] == 1.0
+        for t, u in zip(got["targets"], alone["targets"], strict=True):
+            for k in INDEX_KEYS:
+                assert t[k] == pytest.approx(u[k], rel=1e-4), (names[i], t["bearing_deg"], k)
+    a, b = (p["time"] for p in both["per_seed"])
+    assert a != pytest.approx(b, rel=1e-3)  # the two really differ (25.06 vs 24.11 s)
+    assert both["mean"]["time"] == pytest.approx((a + b) / 2)
 
 
 def test_separate_runs_are_the_authors_three_target_form(study):

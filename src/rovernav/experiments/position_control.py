@@ -711,7 +711,8 @@ def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[s
 
     ``policy_params``: leaves with a leading axis of ``n_policies`` (a run's seeds), or None
     for a controller. Returns ``{"targets_deg", "per_seed": [{"seed", "reached", "time",
-    ...}], "mean": {...}}``: ``reached`` is the fraction of the eight targets, the indices
+    ..., "targets": [{"bearing_deg", "reached", "collision", "time", ...}]}], "mean":
+    {...}}``: ``reached`` is the fraction of the eight targets, the indices
     are each seed's mean over the targets it reached, and ``mean`` is over the seeds that
     reached any (the study's tables). ``rovernav eval`` prints it for the Khepera ids."""
     from rovernav.envs.position import TEST_BEARINGS_DEG, PositionEnv
@@ -738,7 +739,17 @@ def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[s
         tr = {k: v[0, i] for k, v in res.items()}
         rows, _ = one_target_rows("test", "policy", i, tr, TEST_BEARINGS_DEG, dt)
         by = {r["metric"]: r["value"] for r in rows if r["table"] == "one-target"}
-        per_seed.append({"seed": i, "reached": by["reached"], **{k: by[k] for k in INDEX_KEYS}})
+        targets = [
+            {
+                "bearing_deg": float(b),
+                "reached": bool(np.isfinite(by[f"time@{b:g}"])),
+                "collision": bool(by[f"collision@{b:g}"]),
+                **{k: by[f"{k}@{b:g}"] for k in INDEX_KEYS},
+            }
+            for b in TEST_BEARINGS_DEG
+        ]
+        means = {k: by[k] for k in INDEX_KEYS}
+        per_seed.append({"seed": i, "reached": by["reached"], **means, "targets": targets})
     mean = {k: finite_mean([p[k] for p in per_seed]) for k in ("reached", *INDEX_KEYS)}
     bearings = [float(b) for b in TEST_BEARINGS_DEG]
     return {"targets_deg": bearings, "per_seed": per_seed, "mean": mean}
