@@ -165,6 +165,38 @@ def test_eval_run_and_controller_json(run_dir):
     assert d["success_rate"] == 1.0 and d["spl"] == 1.0 and d["episodes"] == 50
 
 
+def test_eval_of_seeds_gives_each_seed_and_the_ci_of_the_mean(run_dir, cli_main):
+    code, out, err = cli_main("eval", "--run", run_dir, "--episodes", 30, "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert [p["seed"] for p in d["per_seed"]] == [0, 1]
+    for k in ("success_rate", "collision_rate", "timeout_rate"):
+        a, b = (p[k] for p in d["per_seed"])
+        lo, hi = d["ci95"][k]
+        assert d[k] == pytest.approx((a + b) / 2) and lo <= d[k] <= hi, k
+    code, out, _ = cli_main("eval", "--run", run_dir, "--episodes", 30)
+    lines = out.splitlines()
+    for name in ("seed 0", "seed 1", "mean"):
+        assert any(line.startswith(f"│ {name} ") for line in lines), name
+    assert "95 % CI of the mean over 2 seeds" in out
+
+
+def test_seed_cis_by_hand():
+    from rovernav.cli import seed_cis
+
+    def seeds(*success):
+        keys = ("collision_rate", "timeout_rate", "spl")
+        return [{"success_rate": v, **dict.fromkeys(keys, 0.5)} for v in success]
+
+    # A bootstrap resample of 2 seeds has mean a, (a + b) / 2 or b with chances 1/4, 1/2,
+    # 1/4: the 2.5 and 97.5 percentiles are a and b. Of 3 seeds 0, 0.5, 1: mean 0 (or 1)
+    # has chance 1/27 > 2.5 %, so again the extremes.
+    assert seed_cis(seeds(0.2, 0.6))["success_rate"] == pytest.approx([0.2, 0.6])
+    assert seed_cis(seeds(0.0, 0.5, 1.0))["success_rate"] == pytest.approx([0.0, 1.0])
+    assert seed_cis(seeds(0.2, 0.6))["spl"] == pytest.approx([0.5, 0.5])
+    assert seed_cis(seeds(0.7)) == {}  # one seed: no spread to report
+
+
 def test_render_gif(run_dir, tmp_path, cli_main):
     import imageio.v3 as iio
 

@@ -251,12 +251,55 @@ def cmd_train(a: Train) -> int:
         eval_episodes=a.episodes if a.episodes is not None or a.resume else 1000,
     )
     summary = train(rc, out, resume=a.resume, progress=not a.quiet)
-    _print_table(f"{a.agent} on {a.env}: greedy evaluation", {a.agent: summary["mean"]})
+    per_seed = summary["per_seed"]
+    title = f"{a.agent} on {a.env}: greedy evaluation"
+    _print_table(title, _seed_rows(a.agent, per_seed), _ci_line(per_seed))
     print(f"wrote {out}/summary.json  (wall clock {summary['wall_clock_s']:.1f} s)")
     return 0
 
 
-def _print_table(title: str, rows: dict[str, dict]) -> None:
+#: Metrics whose spread over seeds ``rovernav eval`` / ``train`` report (95 % CI).
+CI_METRICS = ("success_rate", "collision_rate", "timeout_rate", "spl")
+
+
+def seed_cis(per_seed: list[dict]) -> dict[str, list[float]]:
+    """95 % bootstrap CI of the mean over seeds (``evaluation.stats.aggregate``: rliable's
+    percentile bootstrap) of each of ``CI_METRICS``; empty for a single seed."""
+    from rovernav.evaluation.stats import aggregate
+
+    if len(per_seed) < 2:
+        return {}
+    out = {}
+    for k in CI_METRICS:
+        vals = [p[k] for p in per_seed if p[k] is not None]
+        agg = aggregate(vals)
+        if agg["n"]:
+            out[k] = [agg["ci_low"], agg["ci_high"]]
+    return out
+
+
+def _seed_rows(label: str, per_seed: list[dict]) -> dict[str, dict]:
+    """Table rows of a run: one per seed and the mean with its 95 % CI, or the one seed."""
+    from rovernav.agents.common.driver import mean_metrics
+
+    if len(per_seed) == 1:
+        return {label: per_seed[0]}
+    rows: dict[str, dict] = {f"seed {p['seed']}": p for p in per_seed}
+    rows["mean"] = mean_metrics(per_seed)
+    return rows
+
+
+def _ci_line(per_seed: list[dict]) -> str | None:
+    """One line under a run's table: the 95 % CI of each mean over its seeds."""
+    ci = seed_cis(per_seed)
+    if not ci:
+        return None
+    names = {"success_rate": "success", "collision_rate": "collision", "timeout_rate": "timeout"}
+    parts = [f"{names.get(k, k.upper())} [{lo:.3f}, {hi:.3f}]" for k, (lo, hi) in ci.items()]
+    return f"95 % CI of the mean over {len(per_seed)} seeds (bootstrap): " + ", ".join(parts)
+
+
+def _print_table(title: str, rows: dict[str, dict], note: str | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -277,7 +320,10 @@ def _print_table(title: str, rows: dict[str, dict]) -> None:
             num(m["spl"], ".3f"),
             str(m["episodes"]),
         )
-    Console().print(t)
+    console = Console()
+    console.print(t)
+    if note:
+        console.print(note)
 
 
 def _check_source(run, controller, env) -> None:
@@ -313,7 +359,9 @@ def cmd_eval(a: Eval) -> int:
         run.rc.eval_episodes = a.episodes
         per_seed = run.evaluate(state)
         result = {**mean_metrics(per_seed), "per_seed": per_seed}
-        label = f"{run.rc.agent} ({run.rc.seeds} seed{'s' if run.rc.seeds != 1 else ''})"
+        if len(per_seed) > 1:
+            result["ci95"] = seed_cis(per_seed)
+        label = run.rc.agent
         env, protocol_args = run.env, (run.agent.policy(), state.params, run.rc.seeds)
     else:
         env, params, pol = _controller(a.env, a.controller, _env_overrides(a.density, a.env_set))
@@ -327,7 +375,11 @@ def cmd_eval(a: Eval) -> int:
     if a.json:
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
-        _print_table("evaluation on fresh scenes", {label: result})
+        if a.run is not None:
+            title = f"{label} on {run.rc.env_id}: greedy evaluation on fresh scenes"
+            _print_table(title, _seed_rows(label, per_seed), _ci_line(per_seed))
+        else:
+            _print_table(f"{label} on {a.env}: evaluation on fresh scenes", {label: result})
         if "test_targets" in result:
             _print_protocol(label, result["test_targets"])
     return 0
