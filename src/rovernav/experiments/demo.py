@@ -14,7 +14,7 @@ from pathlib import Path
 import jax
 
 from rovernav.agents.common.driver import RunConfig, UserError, evaluate_policy, load_run, train
-from rovernav.cli import _print_table, episode_frames
+from rovernav.cli import _ci_line, _print_table, episode_frames
 from rovernav.controllers import make_controller
 from rovernav.envs.mars.viewer import write_gif
 from rovernav.evaluation.rollout import record_episode
@@ -42,7 +42,8 @@ def main() -> int:
     rows = {"dqn-her x4": summary["mean"]}
     for name in ("random", "astar"):
         rows[name] = evaluate_policy(env, params, make_controller(name, env, params), None, 1000)
-    _print_table("Mars 10x10, 1,000 fresh scenes (dqn-her: mean of 4 seeds; astar: full map)", rows)
+    title = "Mars 10x10, 1,000 fresh scenes (dqn-her: mean of 4 seeds; astar: full map)"
+    _print_table(title, rows, _ci_line(summary["per_seed"]))
     print(f"training wall clock {summary['wall_clock_s']:.1f} s")
     policy = run.agent.policy()
     pparams = jax.tree.map(lambda x: x[0], state.params)
