@@ -305,7 +305,7 @@ def _print_table(title: str, rows: dict[str, dict], note: str | None = None) -> 
 
     t = Table(title=title)
     for c in ["policy", "success", "collision", "timeout", "steps to goal", "SPL", "episodes"]:
-        t.add_column(c, justify="right" if c != "policy" else "left")
+        t.add_column(c, justify="right" if c != "policy" else "left", overflow="fold")
 
     def num(v, fmt):
         return "-" if v is None or v != v else format(v, fmt)
@@ -402,7 +402,7 @@ def _print_protocol(label: str, res: dict) -> None:
     )
     t.add_column("policy", no_wrap=True)
     for c in ["reached", "time (s)", "ISE", "IAE", "ITSE", "ITAE"]:
-        t.add_column(c, justify="right")
+        t.add_column(c, justify="right", overflow="fold")
 
     def row(name, m):
         def num(k):
@@ -412,11 +412,28 @@ def _print_protocol(label: str, res: dict) -> None:
         t.add_row(name, f"{100 * m['reached']:.1f} %", *(num(k) for k in keys))
 
     per = res["per_seed"]
-    if len(per) > 1:
-        for p in per:
-            row(f"seed {p['seed']}", p)
-    row(label if len(per) == 1 else "mean", res["mean"])
-    Console().print(t)
+    names = [f"seed {p['seed']}" for p in per] + ["mean"] if len(per) > 1 else [label]
+    entries = [*per, res["mean"]] if len(per) > 1 else per
+    for name, m in zip(names, entries, strict=True):
+        row(name, m)
+    console = Console()
+    console.print(t)
+    tp = ", ".join(f"{b:g}" for b in res["tour_deg"])
+    t = Table(
+        title=f"TP1-TP3 in one run (bearings {tp}): times in s; indices: mean over the legs",
+        show_edge=False,
+        padding=(0, 0, 0, 1),
+    )
+    t.add_column("policy", no_wrap=True)
+    for c in ["done", "TP1", "TP2", "TP3", "ISE", "IAE", "ITSE", "ITAE"]:
+        t.add_column(c, justify="right", overflow="fold")
+    for name, m in zip(names, entries, strict=True):
+        tour = m["tour"]
+        done = f"{100 * float(tour['done']):.0f}%"
+        keys = ("time_tp1", "time_tp2", "time_tp3", "ise", "iae", "itse", "itae")
+        cells = [tour[k] for k in keys]
+        t.add_row(name, done, *("-" if v != v else f"{v:.2f}" for v in cells))
+    console.print(t)
 
 
 def cmd_render(a: Render) -> int:

@@ -219,6 +219,14 @@ def test_eval_gives_the_studys_test_protocol(study, cli_main, env_id, controller
     for k in INDEX_KEYS:
         study_value = _value(rows, "one-target", arena, controller, k)
         assert res["mean"][k] == pytest.approx(study_value, rel=1e-4), k
+    # TP1-TP3 in one run: the study's three-target row.
+    tour = res["per_seed"][0]["tour"]
+    assert tour["done"] is bool(_value(rows, "three-targets", arena, controller, "success"))
+    assert tour["done"]  # the classical controllers finish every tour
+    for k in ("time_tp1", "time_tp2", "time_tp3", *INDEX_KEYS, "total_itae"):
+        study_value = _value(rows, "three-targets", arena, controller, k)
+        assert tour[k] == pytest.approx(study_value, rel=1e-4), k
+    assert res["tour_deg"] == [178.0, 135.0, 45.0]
 
 
 @pytest.mark.parametrize("arena, method", [("free", "dqn"), ("obstacles", "ddpg")])

@@ -703,40 +703,46 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
 
 
 def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
-    """The paper's single-target test of one policy on ``env``'s own arena, as the study
-    runs it (``evaluate_methods``): each of the eight 0.95 m test targets
-    (``TEST_BEARINGS_DEG``) as its own run from the centre, heading 0, ``TEST_MAX_STEPS``
-    steps; time to the target and IAE, ISE, ITAE, ITSE of d(t) (``evaluation.indices``),
-    means over the targets reached before any collision.
+    """The paper's test runs of one policy on ``env``'s own arena, as the study runs them
+    (``evaluate_methods``): each of the eight 0.95 m test targets (``TEST_BEARINGS_DEG``)
+    as its own run from the centre, heading 0, ``TEST_MAX_STEPS`` steps, with time to the
+    target and IAE, ISE, ITAE, ITSE of d(t) (``evaluation.indices``), means over the
+    targets reached before any collision; and the TP1-TP3 tour in one run (per ``tour``:
+    ``done``, ``time_tp1``-``time_tp3``, the legs' mean indices and the ``total_*`` ones,
+    as ``three_target_rows``).
 
     ``policy_params``: leaves with a leading axis of ``n_policies`` (a run's seeds), or None
     for a controller. Returns ``{"targets_deg", "per_seed": [{"seed", "reached", "time",
-    ..., "targets": [{"bearing_deg", "reached", "collision", "time", ...}]}], "mean":
-    {...}}``: ``reached`` is the fraction of the eight targets, the indices
+    ..., "targets": [{"bearing_deg", "reached", "collision", "time", ...}], "tour": {...}}],
+    "mean": {...}}``: ``reached`` is the fraction of the eight targets, the indices
     are each seed's mean over the targets it reached, and ``mean`` is over the seeds that
     reached any (the study's tables). ``rovernav eval`` prints it for the Khepera ids."""
-    from rovernav.envs.position import TEST_BEARINGS_DEG, PositionEnv
+    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, TEST_BEARINGS_DEG, PositionEnv
 
     if not isinstance(env, PositionEnv):
         raise ValueError(f"the test protocol is for the Khepera position envs, not {env.name}")
-    test_env = PositionEnv(
-        continuous=env.continuous,
-        obstacles=env.layout if env.layout is not None else False,
-        n_targets=1,
-        wall_half=env.wall_half,
-    )
-    params = test_env.test_params()
-    scenes = jax.tree.map(lambda a: a[None], params.scene)  # one arena: the env's own
     if policy_params is None:  # a controller: no params; one entry on the policy axis
         inner = policy
         policy = dataclasses.replace(inner, init=lambda key, _: inner.init(key, None))
         policy_params, n_policies = jnp.zeros((1,), jnp.int32), 1
-    pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)
-    res = run_tests(test_env, params, scenes, policy, pp, len(TEST_BEARINGS_DEG))
-    dt = float(params.dt)
+    pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)  # one arena axis
+
+    def runs(n_targets: int, n_runs: int):
+        test_env = PositionEnv(
+            continuous=env.continuous,
+            obstacles=env.layout if env.layout is not None else False,
+            n_targets=n_targets,
+            wall_half=env.wall_half,
+        )
+        params = test_env.test_params()
+        scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
+        return run_tests(test_env, params, scenes, policy, pp, n_runs), float(params.dt)
+
+    single, dt = runs(1, len(TEST_BEARINGS_DEG))
+    tours, _ = runs(3, 1)
     per_seed = []
     for i in range(n_policies):
-        tr = {k: v[0, i] for k, v in res.items()}
+        tr = {k: v[0, i] for k, v in single.items()}
         rows, _ = one_target_rows("test", "policy", i, tr, TEST_BEARINGS_DEG, dt)
         by = {r["metric"]: r["value"] for r in rows if r["table"] == "one-target"}
         targets = [
@@ -748,11 +754,22 @@ def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[s
             }
             for b in TEST_BEARINGS_DEG
         ]
+        one_tour = {k: v[0, i, 0] for k, v in tours.items()}
+        rows, _ = three_target_rows("test", "policy", i, one_tour, dt)
+        tour = {r["metric"]: r["value"] for r in rows}
+        tour["done"] = bool(tour.pop("success"))
+        tour["collision"] = bool(tour["collision"])
         means = {k: by[k] for k in INDEX_KEYS}
-        per_seed.append({"seed": i, "reached": by["reached"], **means, "targets": targets})
+        per_seed.append(
+            {"seed": i, "reached": by["reached"], **means, "targets": targets, "tour": tour}
+        )
     mean = {k: finite_mean([p[k] for p in per_seed]) for k in ("reached", *INDEX_KEYS)}
+    tour_keys = [k for k in per_seed[0]["tour"] if k not in ("done", "collision")]
+    mean["tour"] = {k: finite_mean([p["tour"][k] for p in per_seed]) for k in tour_keys}
+    mean["tour"]["done"] = float(np.mean([p["tour"]["done"] for p in per_seed]))
     bearings = [float(b) for b in TEST_BEARINGS_DEG]
-    return {"targets_deg": bearings, "per_seed": per_seed, "mean": mean}
+    tp = [float(b) for b in SEQUENCE_BEARINGS_DEG]
+    return {"targets_deg": bearings, "tour_deg": tp, "per_seed": per_seed, "mean": mean}
 
 
 #: Table of the diagnostic tour without walls (``bare_tour_rows``).
