@@ -32,10 +32,7 @@ from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
     cell_wall,
-    check_cells,
-    check_output,
-    ray_session,
-    run_cells,
+    train_study,
 )
 
 NAME = "gdh-dqn"
@@ -427,21 +424,7 @@ def print_tables(rows, cell_list: list[Cell]) -> None:
 def reproduce(
     out: Path, seeds: int | None, quick: bool, ray_address: str | None, progress: bool = True
 ) -> dict[str, Any]:
-    from rovernav.agents.common.driver import UserError
-
-    n = seeds if seeds is not None else (2 if quick else 10)
-    if n < 1:
-        raise UserError(f"--seeds must be >= 1, got {n}")
-    settings = {"study": NAME, "quick": quick, "seeds": n}
-    check_output(out, settings)
-    cell_list = cells(n, quick)
-    check_cells(out, cell_list)
-    t0 = time.perf_counter()
-    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
-        out.mkdir(parents=True, exist_ok=True)
-        if not (out / "study.json").exists():
-            (out / "study.json").write_text(json.dumps(settings) + "\n")
-        run_cells(cell_list, out, ray_address, progress=progress)
+    settings, cell_list, _, t0 = train_study(NAME, cells, out, seeds, quick, ray_address, progress)
     total = time.perf_counter() - t0
     rows, panels, walls = collect(out, cell_list)
     report.write_results_csv(out / "results.csv", rows)

@@ -150,10 +150,7 @@ from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
     cell_wall,
-    check_cells,
-    check_output,
-    ray_session,
-    run_cells,
+    train_study,
 )
 
 NAME = "position-control"
@@ -1309,20 +1306,9 @@ def reproduce(
 ) -> dict[str, Any]:
     """Train (or reuse) every learned cell, run every method's test runs, write
     ``results.csv``, ``report.md`` and the figures into ``out``."""
-    from rovernav.agents.common.driver import UserError
-
-    n = seeds if seeds is not None else (2 if quick else 10)
-    if n < 1:
-        raise UserError(f"--seeds must be >= 1, got {n}")
-    settings = {"study": NAME, "quick": quick, "seeds": n}
-    check_output(out, settings)
-    cell_list = cells(n, quick)
-    check_cells(out, cell_list)
-    t0 = time.perf_counter()
-    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "study.json").write_text(json.dumps(settings) + "\n")
-        ran = run_cells(cell_list, out, ray_address, progress=progress)
+    settings, cell_list, ran, t0 = train_study(
+        NAME, cells, out, seeds, quick, ray_address, progress
+    )
     measured = cell_walls(out, ran)
     test = evaluate_methods(out, cell_list)
     train_rows, train_walls, panels = training_rows(out, cell_list, measured)

@@ -263,6 +263,37 @@ def run_cells(
     return _run_cells_ray(todo, out, ray_address, log)
 
 
+def train_study(
+    name: str,
+    make_cells: Callable[[int, bool], list[Cell]],
+    out: Path,
+    seeds: int | None,
+    quick: bool,
+    ray_address: str | None,
+    progress: bool = True,
+) -> tuple[dict[str, Any], list[Cell], dict[str, float], float]:
+    """The training half of ``rovernav reproduce STUDY``, the same for every study.
+
+    Seeds per cell default to 10 (2 with ``quick``); every check (seeds, the folder's
+    settings and cells, the Ray address) runs before anything is written; ``study.json``
+    marks the folder as this reproduction; then the unfinished cells run (``run_cells``).
+    Returns ``(settings, cells, wall-clock of the cells run now, start time)``."""
+    n = seeds if seeds is not None else (2 if quick else 10)
+    if n < 1:
+        raise UserError(f"--seeds must be >= 1, got {n}")
+    settings = {"study": name, "quick": quick, "seeds": n}
+    check_output(out, settings)
+    cell_list = make_cells(n, quick)
+    check_cells(out, cell_list)
+    t0 = time.perf_counter()
+    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
+        out.mkdir(parents=True, exist_ok=True)
+        if not (out / "study.json").exists():
+            (out / "study.json").write_text(json.dumps(settings) + "\n")
+        ran = run_cells(cell_list, out, ray_address, progress=progress)
+    return settings, cell_list, ran, t0
+
+
 @contextlib.contextmanager
 def _shared_compilation_cache():
     """Cells of one study compile several identical programs (the scene generator and the
