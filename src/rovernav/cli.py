@@ -279,7 +279,7 @@ def seed_cis(per_seed: list[dict]) -> dict[str, list[float]]:
 
 
 def _seed_rows(label: str, per_seed: list[dict]) -> dict[str, dict]:
-    """Table rows of a run: one per seed and the mean with its 95 % CI, or the one seed."""
+    """Table rows of a run: one per seed and their mean, or the one seed."""
     from rovernav.agents.common.driver import mean_metrics
 
     if len(per_seed) == 1:
@@ -289,9 +289,10 @@ def _seed_rows(label: str, per_seed: list[dict]) -> dict[str, dict]:
     return rows
 
 
-def _ci_line(per_seed: list[dict]) -> str | None:
-    """One line under a run's table: the 95 % CI of each mean over its seeds."""
-    ci = seed_cis(per_seed)
+def _ci_line(per_seed: list[dict], ci: dict[str, list[float]] | None = None) -> str | None:
+    """One line under a run's table: the 95 % CI of each mean over its seeds (``ci``:
+    ``seed_cis(per_seed)`` when already computed)."""
+    ci = seed_cis(per_seed) if ci is None else ci
     if not ci:
         return None
     names = {"success_rate": "success", "collision_rate": "collision", "timeout_rate": "timeout"}
@@ -377,7 +378,8 @@ def cmd_eval(a: Eval) -> int:
     else:
         if a.run is not None:
             title = f"{label} on {run.rc.env_id}: greedy evaluation on fresh scenes"
-            _print_table(title, _seed_rows(label, per_seed), _ci_line(per_seed))
+            note = _ci_line(per_seed, result.get("ci95", {}))
+            _print_table(title, _seed_rows(label, per_seed), note)
         else:
             _print_table(f"{label} on {a.env}: evaluation on fresh scenes", {label: result})
         if "test_targets" in result:
