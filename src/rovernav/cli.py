@@ -370,9 +370,9 @@ def cmd_eval(a: Eval) -> int:
         label = a.controller
         protocol_args = (pol, None, 1)
     if _is_position_env(env):
-        from rovernav.experiments.position_control import test_protocol
+        from rovernav.experiments.position_control import run_test_protocol
 
-        result["test_targets"] = test_protocol(env, *protocol_args)
+        result["test_targets"] = run_test_protocol(env, *protocol_args)
     if a.json:
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
@@ -394,7 +394,7 @@ def _is_position_env(env) -> bool:
 
 
 def _print_protocol(label: str, res: dict) -> None:
-    """The Khepera test protocol (``position_control.test_protocol``) as a table."""
+    """The Khepera test protocol (``position_control.run_test_protocol``) as a table."""
     from rich.console import Console
     from rich.table import Table
 

@@ -265,10 +265,10 @@ def test_test_protocol_keeps_each_seed_apart():
     env = PositionEnv(continuous=True, obstacles=True)
     names = ["villela-braitenberg", "ipc-braitenberg"]
     ctrls = [make_controller(n, env, env.default_params) for n in names]
-    both = pc.test_protocol(env, pc.switch_policy(ctrls), jnp.arange(2, dtype=jnp.int32), 2)
+    both = pc.run_test_protocol(env, pc.switch_policy(ctrls), jnp.arange(2, dtype=jnp.int32), 2)
     assert [p["seed"] for p in both["per_seed"]] == [0, 1]
     for i, c in enumerate(ctrls):
-        alone = pc.test_protocol(env, c, None, 1)["per_seed"][0]
+        alone = pc.run_test_protocol(env, c, None, 1)["per_seed"][0]
         got = both["per_seed"][i]
         assert got["reached"] == alone["reached"] == 1.0
         for t, u in zip(got["targets"], alone["targets"], strict=True):

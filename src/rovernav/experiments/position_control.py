@@ -699,7 +699,7 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
 
 
-def test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
+def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
     """The paper's test runs of one policy on ``env``'s own arena, as the study runs them
     (``evaluate_methods``): each of the eight 0.95 m test targets (``TEST_BEARINGS_DEG``)
     as its own run from the centre, heading 0, ``TEST_MAX_STEPS`` steps, with time to the
