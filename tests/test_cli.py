@@ -197,6 +197,26 @@ def test_seed_cis_by_hand():
     assert seed_cis(seeds(0.7)) == {}  # one seed: no spread to report
 
 
+def test_render_tour_drives_the_papers_three_targets(tmp_path, cli_main):
+    import imageio.v3 as iio
+
+    out = tmp_path / "tour.gif"
+    env = "rovernav/KheperaPositionContinuous-v0"
+    args = ["render", "--env", env, "--controller", "ipc", "--out", out]
+    code, text, err = cli_main(*args, "--tour")
+    assert code == 0, err
+    # IPC finishes the tour (the study's three-target table); a plain episode has one target.
+    assert "success" in text
+    n_tour = iio.imread(out, index=None).shape[0]
+    code, _, err = cli_main(*args)
+    assert code == 0, err
+    assert n_tour > 2 * iio.imread(out, index=None).shape[0]
+    code, _, err = cli_main(
+        "render", "--env", ENV, "--controller", "astar", "--tour", "--out", tmp_path / "m.gif"
+    )
+    assert code == 2 and "--tour is for the Khepera" in err and not (tmp_path / "m.gif").exists()
+
+
 def test_render_gif(run_dir, tmp_path, cli_main):
     import imageio.v3 as iio
 

@@ -94,6 +94,9 @@ class Render:
     """Which trained seed acts, and the scene's key."""
     fps: float = 4.0
     """Frames per second of the GIF (> 0)."""
+    tour: bool = False
+    """Khepera ids: drive the paper's TP1-TP3 tour from the centre (its test run) instead of
+    an episode of the env."""
 
 
 @dataclass
@@ -467,6 +470,14 @@ def cmd_render(a: Render) -> int:
     else:
         env, params, policy = _controller(a.env, a.controller, {})
         pparams = None
+    if a.tour:
+        if not _is_position_env(env):
+            raise CliError(f"--tour is for the Khepera position ids, not {env.name}")
+        from rovernav.envs.position import PositionEnv
+
+        obstacles = env.layout if env.layout is not None else False
+        env = PositionEnv(env.continuous, obstacles, n_targets=3, wall_half=env.wall_half)
+        params = env.test_params()
     rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)
     frames = episode_frames(env, params, rec)
