@@ -133,6 +133,20 @@ def test_high_level_samples_skip_empty_columns():
     assert set(np.asarray(rows)[cols == 2]) <= {0, 1}
 
 
+def test_high_level_replay_capacity_in_options():
+    # Per env column: hi_buffer_size // num_envs options (0: buffer_size's), and the
+    # state's high-level replay has that many rows while the low level keeps buffer_size.
+    env = MarsMultiEnv(5, 5, n_goals=2)
+    for hi, want in [(0, 4000 // 4), (800, 800 // 4)]:
+        cfg = HDQNConfig(num_envs=4, batch_size=32, buffer_size=4000, hi_buffer_size=hi)
+        ag = make_train(cfg, env, env.default_params)
+        ts = jax.eval_shape(ag.init, jax.random.PRNGKey(0))
+        assert ag.hi_capacity == want and ag.capacity_t == 1000
+        assert jax.tree.leaves(ts.hi_buffer.data)[0].shape[:2] == (want, 4)
+    with pytest.raises(Exception, match="hi_buffer_size"):
+        HDQNConfig(hi_buffer_size=-1).validate()
+
+
 def test_hindsight_action_is_the_node_reached():
     ag, _ = agent()
     o = obs_batch([(0, 0)] * 3, [[(4, 4), (0, 4)]] * 3, [[0, 0], [0, 0], [0, 1]])

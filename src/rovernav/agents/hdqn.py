@@ -82,6 +82,19 @@ class HDQNConfig(ChunkedBudget):
     """Parallel environment copies per seed."""
     buffer_size: int = 100_000
     """Replay capacity of each layer in transitions (paper: 100,000)."""
+    hi_buffer_size: int = 0
+    """Replay capacity of the high level in options (0: ``buffer_size``, the paper's
+    100,000 for both layers).
+
+    An option spans several env steps, so 100,000 options hold some 450,000 env steps of
+    H-DQN's history on 20x20 (6,250 per env): the random options of its first chunks stay
+    in the high level's replay for most of a run. Measured on Mars 20x20 with 3 goals,
+    H-DQN, 2 seeds, greedy success on 1,000 fresh scenes (``rovernav train
+    rovernav/Mars-20x20-MultiGoal-v0 h-dqn --seeds 2 --steps N --set ...``): 400k steps,
+    default 12.8 %, ``hi_buffer_size=20000`` 33.6 %, ``buffer_size=20000`` (both layers)
+    70.5 %; 200k steps with ``exploration_fraction=0.2``, ``hi_buffer_size=10000`` 0.3 %,
+    ``buffer_size=20000`` 35.8 %. The low level's replay matters more, and its size is the
+    paper's, so the default stays."""
     batch_size: int = 128
     """Minibatch size of each layer (paper: 128)."""
     lr: float = 1e-3
@@ -168,6 +181,7 @@ class HDQNConfig(ChunkedBudget):
                 "gradient_steps",
                 "hi_gradient_steps",
                 "her_k",
+                "hi_buffer_size",
                 "scene_bank",
                 "option_steps",
                 "learning_starts",
@@ -273,7 +287,8 @@ class HDQN:
         self.goal_steps = config.option_steps or (env.height + env.width)
         self.lo_horizon = max(self.goal_steps, config.waypoint_steps)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
-        self.hi_capacity = max(2, config.buffer_size // config.num_envs)
+        hi_size = config.hi_buffer_size or config.buffer_size
+        self.hi_capacity = max(2, hi_size // config.num_envs)
         total = config.num_chunks * config.blocks_per_chunk
         self.eps = optax.linear_schedule(
             config.eps_start, config.eps_end, max(1, int(config.exploration_fraction * total))
