@@ -1,3 +1,4 @@
+import functools
 import os
 import subprocess
 import sys
@@ -40,19 +41,21 @@ def cli():
     return run
 
 
-@pytest.fixture
-def cli_main(capsys):
+def run_main(capsys, *args):
     """``rovernav ARGS`` through ``rovernav.cli.main`` in this process (the command's own
     checks and messages without a process start): returns (exit code, stdout, stderr)."""
     from rovernav.cli import main
 
-    def run(*args):
-        capsys.readouterr()
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        return code, out, err
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
 
-    return run
+
+@pytest.fixture
+def cli_main(capsys):
+    """``run_main`` bound to this test's ``capsys``."""
+    return functools.partial(run_main, capsys)
 
 
 def pytest_xdist_auto_num_workers(config):

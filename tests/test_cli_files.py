@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from rovernav.cli import main
+from tests.conftest import run_main
 from tests.test_cli import ENV, TINY
 
 
 def run_cli(capsys, *args):
-    """``rovernav ARGS`` in this process: (exit code, stderr lines)."""
-    capsys.readouterr()
-    code = main([str(a) for a in args])
-    return code, capsys.readouterr().err.strip().splitlines()
+    """``rovernav ARGS`` in this process (``conftest.run_main``): (exit code, stderr lines)."""
+    code, _, err = run_main(capsys, *args)
+    return code, err.strip().splitlines()
 
 
 def snapshot(folder):

@@ -256,7 +256,7 @@ def cmd_train(a: Train) -> int:
     summary = train(rc, out, resume=a.resume, progress=not a.quiet)
     per_seed = summary["per_seed"]
     title = f"{a.agent} on {a.env}: greedy evaluation"
-    _print_table(title, _seed_rows(a.agent, per_seed), _ci_line(per_seed))
+    _print_table(title, _seed_rows(a.agent, per_seed, summary["mean"]), _ci_line(per_seed))
     print(f"wrote {out}/summary.json  (wall clock {summary['wall_clock_s']:.1f} s)")
     return 0
 
@@ -281,15 +281,12 @@ def seed_cis(per_seed: list[dict]) -> dict[str, list[float]]:
     return out
 
 
-def _seed_rows(label: str, per_seed: list[dict]) -> dict[str, dict]:
-    """Table rows of a run: one per seed and their mean, or the one seed."""
-    from rovernav.agents.common.driver import mean_metrics
-
+def _seed_rows(label: str, per_seed: list[dict], mean: dict) -> dict[str, dict]:
+    """Table rows of a run: one per seed and their ``mean`` (``driver.mean_metrics``, as
+    the caller already has it), or the one seed."""
     if len(per_seed) == 1:
         return {label: per_seed[0]}
-    rows: dict[str, dict] = {f"seed {p['seed']}": p for p in per_seed}
-    rows["mean"] = mean_metrics(per_seed)
-    return rows
+    return {**{f"seed {p['seed']}": p for p in per_seed}, "mean": mean}
 
 
 def _ci_line(per_seed: list[dict], ci: dict[str, list[float]] | None = None) -> str | None:
@@ -382,7 +379,7 @@ def cmd_eval(a: Eval) -> int:
         if a.run is not None:
             title = f"{label} on {run.rc.env_id}: greedy evaluation on fresh scenes"
             note = _ci_line(per_seed, result.get("ci95", {}))
-            _print_table(title, _seed_rows(label, per_seed), note)
+            _print_table(title, _seed_rows(label, per_seed, result), note)
         else:
             _print_table(f"{label} on {a.env}: evaluation on fresh scenes", {label: result})
         if "test_targets" in result:
@@ -473,11 +470,9 @@ def cmd_render(a: Render) -> int:
     if a.tour:
         if not _is_position_env(env):
             raise CliError(f"--tour is for the Khepera position ids, not {env.name}")
-        from rovernav.envs.position import PositionEnv
+        from rovernav.experiments.position_control import protocol_env
 
-        obstacles = env.layout if env.layout is not None else False
-        env = PositionEnv(env.continuous, obstacles, n_targets=3, wall_half=env.wall_half)
-        params = env.test_params()
+        env, params = protocol_env(env, 3)
     rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)
     frames = episode_frames(env, params, rec)

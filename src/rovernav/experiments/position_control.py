@@ -699,6 +699,17 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
 
 
+def protocol_env(env, n_targets: int):
+    """``env``'s arena (its action form, obstacle layout and walls) with ``n_targets``
+    targets, and the test protocol's params (``PositionEnv.test_params``): the env of the
+    paper's test runs of a policy trained on ``env``."""
+    from rovernav.envs.position import PositionEnv
+
+    obstacles = env.layout if env.layout is not None else False
+    test_env = PositionEnv(env.continuous, obstacles, n_targets, wall_half=env.wall_half)
+    return test_env, test_env.test_params()
+
+
 def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
     """The paper's test runs of one policy on ``env``'s own arena, as the study runs them
     (``evaluate_methods``): each of the eight 0.95 m test targets (``TEST_BEARINGS_DEG``)
@@ -725,13 +736,7 @@ def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> di
     pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)  # one arena axis
 
     def runs(n_targets: int, n_runs: int):
-        test_env = PositionEnv(
-            continuous=env.continuous,
-            obstacles=env.layout if env.layout is not None else False,
-            n_targets=n_targets,
-            wall_half=env.wall_half,
-        )
-        params = test_env.test_params()
+        test_env, params = protocol_env(env, n_targets)
         scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
         return run_tests(test_env, params, scenes, policy, pp, n_runs), float(params.dt)
 
