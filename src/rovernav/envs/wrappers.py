@@ -6,6 +6,8 @@
 * ``EpisodeStats``: running return and length, reported on the step that ends an episode.
 * ``FlattenGoal``: the flat-vector view of a goal-dict env (``env.goal_input``).
 * ``ActionRepeat``: each action held for ``repeat`` steps of the wrapped env (frame skip).
+* ``CustomReward``: the reward of a user's function of the step (``RewardStep``) in place
+  of the env's (``rovernav train --reward FILE.py:FUNCTION``; ``envs/reward.py`` loads it).
 """
 
 from __future__ import annotations
@@ -236,3 +238,87 @@ class ActionRepeat(Wrapper):
             carry, _ = jax.lax.scan(sub, carry, keys[1:])
         obs, s, reward, _, term, trunc, info = carry
         return obs, s, reward.astype(jnp.float32), term, trunc, info
+
+
+@struct.dataclass
+class RewardStep:
+    """What a custom reward function sees of one step of one (unbatched) env.
+
+    ``obs`` / ``next_obs`` are the observations before and after the step (``next_obs`` is
+    the episode's last one when it ends here), ``reward`` the env's own reward of the step,
+    ``state`` / ``next_state`` the env's states (their fields are the world's, e.g.
+    ``MarsState.pos`` and ``.goal``), ``params`` its params. All are JAX arrays inside a
+    jitted step: write the function with ``jax.numpy``, no Python branching on values.
+    """
+
+    obs: Any
+    action: Any
+    next_obs: Any
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    info: dict
+    state: Any
+    next_state: Any
+    params: Any
+
+
+class CustomReward(Wrapper):
+    """The env with its reward replaced by ``fn(RewardStep) -> float``, each step.
+
+    Wrap the bare env (inside ``AutoReset``, as the agents do), so ``fn`` sees the real
+    last observation of an episode. Terminations, observations and ``info`` stay the env's;
+    ``info["reward_terms"]`` gains ``"custom"`` (the new reward) and ``"env"`` (the env's).
+    ``fn`` must return one float per step; ``check`` traces it once (no compile) and says
+    what is wrong. Agents that recompute rewards for relabelled goals (``dqn-her``,
+    ``gdh-dqn``) refuse a custom reward: their relabelled rewards would be the env's.
+    """
+
+    custom_reward = True
+
+    def __init__(self, env: Env, fn, name: str | None = None):
+        super().__init__(env)
+        if not callable(fn):
+            raise TypeError(f"the reward function must be callable, got {type(fn).__name__}")
+        self.fn = fn
+        self.fn_name = name or getattr(fn, "__name__", "reward")
+
+    def step_env(self, key, state, action, params):
+        prev = self.env.get_obs(state, params)
+        obs, s, reward, term, trunc, info = self.env.step_env(key, state, action, params)
+        step = RewardStep(prev, action, obs, reward, term, trunc, info, state, s, params)
+        new = jnp.asarray(self.fn(step), jnp.float32)
+        info = dict(info)
+        info["reward_terms"] = {**info.get("reward_terms", {}), "custom": new, "env": reward}
+        return obs, s, new, term, trunc, info
+
+    def check(self, params) -> None:
+        """Trace one reset and step with ``fn`` (``jax.eval_shape``: nothing runs); a
+        ``ValueError`` naming the problem if ``fn`` fails or returns other than one float."""
+        name = self.fn_name
+
+        def one(key):
+            obs, s = self.env.reset_env(key, params)
+            action = self.env.action_space(params).sample(key)
+            obs2, s2, r, te, tr, info = self.env.step_env(key, s, action, params)
+            return self.fn(RewardStep(obs, action, obs2, r, te, tr, info, s, s2, params))
+
+        try:
+            out = jax.eval_shape(one, jax.random.PRNGKey(0))
+        except Exception as e:  # the user's code: any error is theirs to see, in one line
+            msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
+            raise ValueError(
+                f"{name}: the reward function failed on a step ({type(e).__name__}: {msg})"
+            ) from None
+        leaves = jax.tree.leaves(out)
+        if len(leaves) != 1 or not hasattr(leaves[0], "shape"):
+            raise ValueError(f"{name}: the reward function must return one number, got {out!r}")
+        (r,) = leaves
+        if r.shape != ():
+            raise ValueError(
+                f"{name}: the reward function must return one number per step, got an "
+                f"array of shape {tuple(r.shape)}"
+            )
+        numeric = jnp.issubdtype(r.dtype, jnp.floating) or jnp.issubdtype(r.dtype, jnp.integer)
+        if not numeric and r.dtype != jnp.bool_:
+            raise ValueError(f"{name}: the reward function must return a number, got {r.dtype}")
