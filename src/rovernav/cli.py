@@ -53,6 +53,10 @@ class Train:
     """JSON file of agent config overrides (applied before --set)."""
     episodes: int | None = None
     """Fresh scenes for the final greedy evaluation; default 1000 (with --resume: the run's)."""
+    reward: str | None = None
+    """Your reward function instead of the env's: FILE.py:FUNCTION (or module:FUNCTION), a
+    jax.numpy function of one RewardStep (obs, action, next_obs, reward, terminated,
+    truncated, info, state, next_state, params) returning the step's reward."""
     quiet: bool = False
     """No progress bar."""
 
@@ -252,6 +256,7 @@ def cmd_train(a: Train) -> int:
         agent_config=_agent_overrides(a),
         env_params=_env_overrides(a.density, a.env_set),
         eval_episodes=a.episodes if a.episodes is not None or a.resume else 1000,
+        reward=a.reward,
     )
     summary = train(rc, out, resume=a.resume, progress=not a.quiet)
     per_seed = summary["per_seed"]

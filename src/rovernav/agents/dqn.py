@@ -172,6 +172,12 @@ class DQN:
             # A relabelled goal's reward is recomputed for one env step, not for the held
             # sub-steps a stored transition spans.
             raise ConfigError("variant 'her' needs action_repeat = 1")
+        if config.variant == "her" and getattr(env, "custom_reward", False):
+            # Relabelled goals get the env's goal reward (compute_reward), not the custom one.
+            raise ConfigError(
+                "dqn-her recomputes the env's own goal reward for relabelled goals, so it "
+                "does not take a custom reward (--reward); dqn and dqn-shape do"
+            )
         space = env.action_space(env_params)
         if not isinstance(space, Discrete):
             raise ConfigError(

@@ -264,6 +264,13 @@ class HDQN:
                 f"{config.variant} needs a multi-goal Mars env (e.g. "
                 "rovernav/Mars-10x10-MultiGoal-v0)"
             )
+        if config.variant == "gdh" and getattr(env, "custom_reward", False):
+            # The high level's relabelled options get returns rebuilt from the env's reward
+            # parameters, not the custom reward.
+            raise ConfigError(
+                "gdh-dqn recomputes the env's own rewards for relabelled options, so it does "
+                "not take a custom reward (--reward); h-dqn does (its high level learns from it)"
+            )
         if config.waypoint_spacing > env.r:
             raise ConfigError(
                 f"waypoint_spacing {config.waypoint_spacing} exceeds the window radius {env.r}"

@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import sys
 import time
 import zipfile
@@ -67,9 +68,13 @@ class RunConfig:
     agent_config: dict[str, Any] = field(default_factory=dict)
     env_params: dict[str, Any] = field(default_factory=dict)
     eval_episodes: int = 1000
+    #: A custom reward function, ``FILE.py:FUNCTION`` or ``module:FUNCTION`` (``envs/reward.py``)
+    reward: str | None = None
+    #: SHA-256 of the reward function's file when the run started (``--resume`` checks it)
+    reward_sha256: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        out = {
             "env_id": self.env_id,
             "agent": self.agent,
             "seeds": self.seeds,
@@ -77,6 +82,10 @@ class RunConfig:
             "env_params": self.env_params,
             "eval_episodes": self.eval_episodes,
         }
+        if self.reward is not None:
+            out["reward"] = self.reward
+            out["reward_sha256"] = self.reward_sha256
+        return out
 
 
 def build_env(env_id: str, env_params: dict[str, Any]):
@@ -90,6 +99,23 @@ def build_env(env_id: str, env_params: dict[str, Any]):
     except ValueError as e:
         raise UserError(str(e)) from None
     return env, params
+
+
+def with_reward(env, params, spec: str):
+    """``env`` with its reward replaced by the function ``spec`` names, checked on a traced
+    step (``UserError`` with one line for a spec or function that does not work)."""
+    from rovernav.envs import reward
+    from rovernav.envs.wrappers import CustomReward
+
+    try:
+        wrapped = CustomReward(env, reward.load(spec), spec)
+    except reward.RewardSpecError as e:
+        raise UserError(str(e)) from None
+    try:
+        wrapped.check(params)
+    except ValueError as e:
+        raise UserError(f"--reward {e}") from None
+    return wrapped
 
 
 def seed_mesh(seeds: int, max_devices: int | None = None) -> Mesh | None:
@@ -131,7 +157,9 @@ class Run:
 
     max_devices: int | None = None
 
-    def __init__(self, rc: RunConfig):
+    def __init__(self, rc: RunConfig, reward: bool = True):
+        """``reward=False`` does not load a custom reward (evaluating a run needs only the
+        env, so an evaluation works without the reward function's file)."""
         if rc.seeds < 1:
             raise UserError(f"--seeds must be >= 1, got {rc.seeds}")
         if rc.eval_episodes < 1:
@@ -142,13 +170,18 @@ class Run:
         except KeyError as e:
             raise UserError(e.args[0]) from None
         self.env, self.eval_params = build_env(rc.env_id, rc.env_params)
+        #: What the agent trains on: the env, or the env with a custom reward. Evaluation
+        #: (``self.env``) reports the env's own return, comparable across reward functions.
+        self.train_env = self.env
+        if rc.reward is not None and reward:
+            self.train_env = with_reward(self.env, self.eval_params, rc.reward)
         try:
             self.cfg = config_from_dict(
                 self.spec.config_cls, rc.agent_config, self.spec.base_config
             )
             # The agent's own checks of the env (action space, goal form) before any folder
             # is looked at; building it is cheap, ``prepare`` builds it again on the bank.
-            self.spec.make_train(self.cfg, self.env, self.eval_params)
+            self.spec.make_train(self.cfg, self.train_env, self.eval_params)
         except ConfigError as e:
             raise UserError(str(e)) from None
         self.train_params = self.eval_params
@@ -162,7 +195,7 @@ class Run:
             params = params.replace(bank=self._bank(size, params))
         self.train_params = params
         try:
-            self._agent = self.spec.make_train(self.cfg, self.env, params)
+            self._agent = self.spec.make_train(self.cfg, self.train_env, params)
         except ConfigError as e:
             raise UserError(str(e)) from None
         self.init = self.over_seeds(self._agent.init, once=True)
@@ -369,6 +402,9 @@ def read_run_config(run_dir: Path, missing: str) -> RunConfig:
     for key, kind in RUN_CONFIG_TYPES.items():
         if key in saved and (not isinstance(saved[key], kind) or isinstance(saved[key], bool)):
             raise UserError(f"{path} is not a valid run config ({key!r} is not {kind.__name__})")
+    for key in ("reward", "reward_sha256"):
+        if saved.get(key) is not None and not isinstance(saved[key], str):
+            raise UserError(f"{path} is not a valid run config ({key!r} is not str)")
     try:
         return RunConfig(**saved)
     except TypeError as e:  # a missing or unknown field
@@ -396,9 +432,33 @@ def load_run(run_dir: str | Path) -> tuple[Run, Any, dict]:
     """Rebuild a run from its folder and restore its last checkpoint."""
     run_dir = Path(run_dir)
     rc = read_run_config(run_dir, f"{run_dir} is not a rovernav run (no config.json)")
-    run = Run(rc)
+    run = Run(rc, reward=False)
     state, meta = run.restore(run_dir)
     return run, state, meta
+
+
+def _check_same_reward(saved: RunConfig) -> None:
+    """On ``--resume``, the run's reward function file must be the one it started with."""
+    if saved.reward is None or saved.reward_sha256 is None:
+        return
+    from rovernav.envs.reward import RewardSpecError, digest, source_path
+
+    try:
+        now = digest(saved.reward)
+    except RewardSpecError:
+        try:
+            where = source_path(saved.reward)
+        except RewardSpecError:
+            where = saved.reward
+        raise UserError(
+            f"--resume: the run's reward function file {where} is missing (a copy is the "
+            "run's reward.py); restore it, or start a new run in another --out"
+        ) from None
+    if now != saved.reward_sha256:
+        raise UserError(
+            f"--resume: the run's reward function file ({saved.reward}) has changed since "
+            "the run started; restore it, or start a new run in another --out"
+        )
 
 
 def _check_same_env_params(rc: RunConfig, saved: RunConfig, have) -> None:
@@ -428,6 +488,13 @@ def train(
     out = Path(out_dir)
     console = Console(stderr=True)
     start_chunk = 0
+    if rc.reward is not None:
+        from rovernav.envs.reward import RewardSpecError, canonical
+
+        try:
+            rc.reward = canonical(rc.reward)
+        except RewardSpecError as e:
+            raise UserError(str(e)) from None
     if resume:
         saved = read_run_config(out, f"--resume: {out} holds no run to resume (no config.json)")
         for name, given, have in [
@@ -435,9 +502,11 @@ def train(
             ("agent", rc.agent, saved.agent),
             ("seeds", rc.seeds, saved.seeds),
             ("episodes", rc.eval_episodes, saved.eval_episodes),
+            ("reward", rc.reward, saved.reward),
         ]:
             if given is not None and given != have:  # None: not given, the saved one
                 raise UserError(f"--resume: the run in {out} has {name} {have!r}, not {given!r}")
+        _check_same_reward(saved)
         run = Run(saved)
         _check_same_env_params(rc, saved, run.eval_params)
         if rc.agent_config:
@@ -471,9 +540,15 @@ def train(
             )
         # Config is now fully validated; only now write anything.
         rc.agent_config = config_to_json(run.cfg)
+        if rc.reward is not None:
+            from rovernav.envs.reward import digest, source_path
+
+            rc.reward_sha256 = digest(rc.reward)
         run.prepare()
         out.mkdir(parents=True, exist_ok=True)
         _write_json(out / "config.json", rc.to_json())
+        if rc.reward_sha256 is not None:  # the function's source, kept with the run
+            shutil.copyfile(source_path(rc.reward), out / "reward.py")
         state = run.init(run.seed_keys())
         elapsed0 = 0.0
 

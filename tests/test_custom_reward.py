@@ -1,0 +1,307 @@
+"""Custom reward functions (``rovernav train --reward FILE.py:FUNCTION``): the wrapper's
+values worked out by hand, what it leaves alone, that an agent learns from it, and the
+CLI's checks of a spec, a function and a resume."""
+
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rovernav.agents.dqn import DQNConfig
+from rovernav.envs.mars import MarsEnv
+from rovernav.envs.wrappers import AutoReset, CustomReward
+from tests.agents.test_dqn_learning import _greedy, _train
+from tests.conftest import run_main
+from tests.envs.test_mars import DOWN, RIGHT, hand_map
+from tests.test_cli import ENV, TINY
+
+CLOSER = """
+import jax.numpy as jnp
+
+
+def closer(s):
+    before = jnp.abs(s.state.pos - s.state.goal).sum()
+    after = jnp.abs(s.next_state.pos - s.next_state.goal).sum()
+    return s.reward - 0.1 * (after - before)
+
+
+def same(s):
+    return s.reward
+
+
+def vector(s):
+    return jnp.stack([s.reward, s.reward, s.reward])
+
+
+def boom(s):
+    return s.no_such_field
+
+
+NOT_A_FUNCTION = 3
+"""
+
+
+def closer(s):
+    before = jnp.abs(s.state.pos - s.state.goal).sum()
+    after = jnp.abs(s.next_state.pos - s.next_state.goal).sum()
+    return s.reward - 0.1 * (after - before)
+
+
+def test_reward_of_hand_made_steps():
+    env = MarsEnv(5, 5)
+    wrapped = CustomReward(env, closer)
+    p = env.default_params
+    s = env.state_from_map(hand_map(), (0, 1), (2, 1))
+    # One step down: the env's -1, one cell closer (2 -> 1): -1 + 0.1 = -0.9.
+    _, s1, r1, t1, _, i1 = wrapped.step(None, s, DOWN, p)
+    assert float(r1) == pytest.approx(-0.9) and not bool(t1)
+    assert float(i1["reward_terms"]["env"]) == -1.0
+    assert float(i1["reward_terms"]["custom"]) == pytest.approx(-0.9)
+    # Onto the goal: the env's 0, one cell closer: 0.1, terminated with success.
+    _, _, r2, t2, _, i2 = wrapped.step(None, s1, DOWN, p)
+    assert float(r2) == pytest.approx(0.1) and bool(t2) and bool(i2["is_success"])
+    # Into the obstacle at (0, 2): the env's -50, no move: -50.
+    _, _, r3, t3, _, i3 = wrapped.step(None, s, RIGHT, p)
+    assert float(r3) == -50.0 and bool(t3) and bool(i3["is_collision"])
+    assert r1.dtype == jnp.float32
+
+
+def test_only_the_reward_changes():
+    """Under auto-reset, 200 random steps of 4 copies: observations, states, terminations
+    and info equal the bare env's; the reward is the function of the bare env's step."""
+    env = MarsEnv(6, 6)
+    p = env.make_params(density=0.2, min_goal_dist=3)
+    bare, custom = AutoReset(env), AutoReset(CustomReward(env, closer))
+    n = 4
+
+    def run(e):
+        def body(s, key):
+            k_act, k_step = jax.random.split(key)
+            a = jax.random.randint(k_act, (n,), 0, 4)
+            keys = jax.random.split(k_step, n)
+            obs, s2, r, te, tr, info = jax.vmap(e.step, (0, 0, 0, None))(keys, s, a, p)
+            return s2, (obs, s2, te, tr, info["final_obs"], info["is_success"], r, s, a)
+
+        _, s0 = jax.vmap(e.reset, (0, None))(jax.random.split(jax.random.PRNGKey(1), n), p)
+        keys = jax.random.split(jax.random.PRNGKey(2), 200)
+        return jax.jit(lambda s: jax.lax.scan(body, s, keys)[1])(s0)
+
+    b, c = run(bare), run(custom)
+    for x, y in zip(jax.tree.leaves(b[:6]), jax.tree.leaves(c[:6]), strict=True):
+        np.testing.assert_array_equal(x, y)
+    term = np.asarray(b[2])
+    assert term.any() and not term.all()  # episodes ended and the copies were reset
+    # The expected reward from the bare env's own step (before any reset), by numpy.
+    r_env, s, a = b[6:]
+    step = jax.vmap(jax.vmap(env.step, (None, 0, 0, None)), (None, 0, 0, None))
+    _, after_state, r_again, *_ = step(jax.random.PRNGKey(0), s, a, p)
+    np.testing.assert_array_equal(r_again, r_env)
+    before = np.abs(np.asarray(s.pos) - np.asarray(s.goal)).sum(-1)
+    after = np.abs(np.asarray(after_state.pos) - np.asarray(s.goal)).sum(-1)
+    assert set(np.unique(after - before)) <= {-1, 0, 1}
+    np.testing.assert_allclose(c[6], np.asarray(r_env) - 0.1 * (after - before), rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "fn, needle",
+    [
+        (
+            lambda s: jnp.stack([s.reward, s.reward]),
+            "one number per step, got an array of shape (2,)",
+        ),
+        (lambda s: s.no_such_field, "failed on a step (AttributeError"),
+        (lambda s: (s.reward, s.reward), "must return one number"),
+        (lambda s: jnp.zeros((), jnp.complex64), "must return a number, got complex64"),
+    ],
+)
+def test_check_names_what_is_wrong(fn, needle):
+    env = MarsEnv(5, 5)
+    with pytest.raises(ValueError) as e:
+        CustomReward(env, fn, "mine").check(env.default_params)
+    assert needle in str(e.value) and str(e.value).startswith("mine: ")
+    assert "\n" not in str(e.value)
+
+
+def test_dqn_learns_from_a_shaping_reward_it_cannot_learn_without():
+    """Plain DQN on a cluttered 6x6 field: with the sparse reward it finds the goal in a
+    minority of episodes; with a user's potential-based shaping (the distance to the goal)
+    in most (measured on one seed, 40k steps: 95.7 % against 28.3 %)."""
+    env = MarsEnv(6, 6)
+    params = env.make_params(density=0.15, min_goal_dist=3, max_goal_dist=12)
+    cfg = DQNConfig(
+        variant="dqn",
+        total_steps=40_000,
+        chunk_steps=20_000,
+        num_envs=8,
+        learning_starts=500,
+        hidden=(64, 64),
+        scene_bank=0,
+    )
+
+    def shaped(s):
+        d0 = jnp.abs(s.state.pos - s.state.goal).sum()
+        d1 = jnp.abs(s.next_state.pos - s.next_state.goal).sum()
+        return s.reward + 0.98 * (-d1) - (-d0)
+
+    results = {}
+    for name, e in [("env", env), ("custom", CustomReward(env, shaped))]:
+        agent, ts = _train(cfg, e, params, seeds=1)
+        results[name] = _greedy(agent, env, params, ts)["success_rate"]
+    assert results["custom"] > 0.6, results
+    assert results["custom"] > results["env"] + 0.3, results
+
+
+# --- the CLI -------------------------------------------------------------------------
+
+
+def one_line(capsys, *args):
+    code, _, err = run_main(capsys, *args)
+    return code, err.strip().splitlines()
+
+
+@pytest.fixture
+def reward_file(tmp_path):
+    path = tmp_path / "my_reward.py"
+    path.write_text(CLOSER)
+    return path
+
+
+def train_args(out, spec, agent="dqn", env=ENV):
+    return [
+        "train",
+        env,
+        agent,
+        "--out",
+        out,
+        "--reward",
+        spec,
+        "--quiet",
+        "--episodes",
+        "8",
+    ] + TINY
+
+
+@pytest.mark.parametrize(
+    "spec, needle",
+    [
+        ("{f}:vector", "one number per step, got an array of shape (3,)"),
+        ("{f}:boom", "failed on a step (AttributeError"),
+        ("{f}:NOT_A_FUNCTION", "NOT_A_FUNCTION is not callable (int)"),
+        ("{f}:missing", "has no missing"),
+        ("{d}/nowhere.py:closer", "no such file"),
+        ("{f}", "expected FILE.py:FUNCTION or module:FUNCTION"),
+        ("no_such_module_here:fn", "cannot import no_such_module_here (ModuleNotFoundError"),
+        ("{d}/broken.py:closer", "does not load (SyntaxError"),
+    ],
+)
+def test_bad_reward_specs_are_one_line_and_write_nothing(
+    capsys, tmp_path, reward_file, spec, needle
+):
+    (tmp_path / "broken.py").write_text("def closer(s)\n    return 0\n")
+    out = tmp_path / "run"
+    code, err = one_line(capsys, *train_args(out, spec.format(f=reward_file, d=tmp_path)))
+    assert code == 2 and len(err) == 1, err
+    assert needle in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "agent, env, needle",
+    [
+        ("dqn-her", ENV, "dqn-her recomputes the env's own goal reward"),
+        ("gdh-dqn", "rovernav/Mars-10x10-MultiGoal-v0", "gdh-dqn recomputes the env's own rewards"),
+    ],
+)
+def test_relabelling_agents_refuse_a_custom_reward(
+    capsys, tmp_path, reward_file, agent, env, needle
+):
+    out = tmp_path / "run"
+    code, err = one_line(capsys, *train_args(out, f"{reward_file}:same", agent, env))
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not out.exists()
+
+
+def _arrays(path):
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_identity_reward_trains_the_same_params_as_none(capsys, tmp_path, reward_file):
+    plain, same = tmp_path / "plain", tmp_path / "same"
+    args = ["--quiet", "--episodes", "8", *TINY]
+    assert run_main(capsys, "train", ENV, "dqn", "--out", plain, *args)[0] == 0
+    assert run_main(capsys, *train_args(same, f"{reward_file}:same"))[0] == 0
+    a, b = _arrays(plain / "checkpoint.npz"), _arrays(same / "checkpoint.npz")
+    assert a.keys() == b.keys()
+    for k in a.keys() - {"__meta__"}:  # the metadata holds the wall-clock time
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert len(a) > 5
+
+
+@pytest.fixture(scope="module")
+def custom_run(tmp_path_factory):
+    """A finished dqn run with a custom reward, its file given by a relative path."""
+    base = tmp_path_factory.mktemp("custom")
+    (base / "my_reward.py").write_text(CLOSER)
+    here = os.getcwd()
+    os.chdir(base)
+    try:
+        from rovernav.cli import main
+
+        code = main([str(a) for a in train_args("run", "my_reward.py:closer")])
+    finally:
+        os.chdir(here)
+    assert code == 0
+    return base
+
+
+def test_run_keeps_the_reward_function(custom_run):
+    saved = json.loads((custom_run / "run" / "config.json").read_text())
+    assert saved["reward"] == f"{(custom_run / 'my_reward.py').resolve()}:closer"
+    import hashlib
+
+    assert (
+        saved["reward_sha256"]
+        == hashlib.sha256((custom_run / "my_reward.py").read_bytes()).hexdigest()
+    )
+    assert (custom_run / "run" / "reward.py").read_text() == CLOSER
+
+
+def snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_resume_from_elsewhere_with_the_same_file(capsys, custom_run):
+    # The run is finished: resuming it (from another directory) trains nothing more.
+    code, err = one_line(
+        capsys, "train", ENV, "dqn", "--out", custom_run / "run", "--resume", "--quiet"
+    )
+    assert code == 0, err
+
+
+def test_resume_refuses_a_changed_or_missing_reward_file(capsys, custom_run, tmp_path):
+    import shutil
+
+    run, src = tmp_path / "run", tmp_path / "src.py"
+    shutil.copytree(custom_run / "run", run)
+    cfg = json.loads((run / "config.json").read_text())
+    src.write_text(CLOSER)
+    cfg["reward"] = f"{src}:closer"
+    (run / "config.json").write_text(json.dumps(cfg))
+    resume = ["train", ENV, "dqn", "--out", run, "--resume", "--quiet"]
+    src.write_text(CLOSER + "\n# edited\n")
+    before = snapshot(run)
+    code, err = one_line(capsys, *resume)
+    assert code == 2 and len(err) == 1 and "has changed since the run started" in err[0], err
+    src.unlink()
+    code, err = one_line(capsys, *resume)
+    assert code == 2 and len(err) == 1 and "is missing" in err[0], err
+    code, err = one_line(capsys, *resume, "--reward", f"{tmp_path}/other.py:closer")
+    assert code == 2 and len(err) == 1 and "has reward" in err[0], err
+    assert snapshot(run) == before
+    # Evaluating the run needs only the env, not the reward function's file.
+    code, out, err = run_main(capsys, "eval", "--run", run, "--episodes", "8")
+    assert code == 0, err
