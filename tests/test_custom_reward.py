@@ -10,10 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rovernav.agents.dqn import DQNConfig
 from rovernav.envs.mars import MarsEnv
 from rovernav.envs.wrappers import AutoReset, CustomReward
-from tests.agents.test_dqn_learning import _greedy, _train
+from tests.agents.test_dqn_learning import _greedy, _train, small_mars_task
 from tests.conftest import run_main
 from tests.envs.test_mars import DOWN, RIGHT, hand_map
 from tests.test_cli import ENV, TINY
@@ -129,17 +128,7 @@ def test_dqn_learns_from_a_shaping_reward_it_cannot_learn_without():
     """Plain DQN on a cluttered 6x6 field: with the sparse reward it finds the goal in a
     minority of episodes; with a user's potential-based shaping (the distance to the goal)
     in most (measured on one seed, 40k steps: 95.7 % against 28.3 %)."""
-    env = MarsEnv(6, 6)
-    params = env.make_params(density=0.15, min_goal_dist=3, max_goal_dist=12)
-    cfg = DQNConfig(
-        variant="dqn",
-        total_steps=40_000,
-        chunk_steps=20_000,
-        num_envs=8,
-        learning_starts=500,
-        hidden=(64, 64),
-        scene_bank=0,
-    )
+    env, params, cfg = small_mars_task("dqn", 0.15)
 
     def shaped(s):
         d0 = jnp.abs(s.state.pos - s.state.goal).sum()

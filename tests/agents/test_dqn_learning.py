@@ -21,6 +21,23 @@ def _train(cfg, env, params, seeds=2):
     return agent, ts
 
 
+def small_mars_task(variant, density, **config):
+    """A 6x6 field and a 40k-step DQN config that learns it in ~10 s (one seed)."""
+    env = MarsEnv(6, 6)
+    params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
+    cfg = DQNConfig(
+        variant=variant,
+        total_steps=40_000,
+        chunk_steps=20_000,
+        num_envs=8,
+        learning_starts=500,
+        hidden=(64, 64),
+        scene_bank=0,
+        **config,
+    )
+    return env, params, cfg
+
+
 def _greedy(agent, env, params, ts, seed=0, n=300):
     pol = agent.policy()
     p = jax.tree.map(lambda x: x[seed], ts.params)
@@ -40,18 +57,7 @@ def _greedy(agent, env, params, ts, seed=0, n=300):
     ],
 )
 def test_learns_a_small_mars_task(variant, density, floor, dtype):
-    env = MarsEnv(6, 6)
-    params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
-    cfg = DQNConfig(
-        variant=variant,
-        total_steps=40_000,
-        chunk_steps=20_000,
-        num_envs=8,
-        learning_starts=500,
-        hidden=(64, 64),
-        scene_bank=0,
-        compute_dtype=dtype,
-    )
+    env, params, cfg = small_mars_task(variant, density, compute_dtype=dtype)
     agent, ts = _train(cfg, env, params, seeds=1)
     learned = _greedy(agent, env, params, ts)
     rnd = summarize(
