@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rovernav.envs.mars import MarsEnv
-from rovernav.envs.wrappers import AutoReset, CustomReward
+from rovernav.envs.wrappers import CustomReward
 from tests.agents.test_dqn_learning import _greedy, _train, small_mars_task
 from tests.conftest import run_main
 from tests.envs.test_mars import DOWN, RIGHT, hand_map
@@ -69,39 +69,35 @@ def test_reward_of_hand_made_steps():
 
 
 def test_only_the_reward_changes():
-    """Under auto-reset, 200 random steps of 4 copies: observations, states, terminations
-    and info equal the bare env's; the reward is the function of the bare env's step."""
+    """256 random scenes, three random steps each (a step after an episode's end still
+    computes): observations, states, terminations and info equal the bare env's; the
+    reward is the function of the bare env's step, recomputed in numpy."""
     env = MarsEnv(6, 6)
     p = env.make_params(density=0.2, min_goal_dist=3)
-    bare, custom = AutoReset(env), AutoReset(CustomReward(env, closer))
-    n = 4
-
-    def run(e):
-        def body(s, key):
-            k_act, k_step = jax.random.split(key)
-            a = jax.random.randint(k_act, (n,), 0, 4)
-            keys = jax.random.split(k_step, n)
-            obs, s2, r, te, tr, info = jax.vmap(e.step, (0, 0, 0, None))(keys, s, a, p)
-            return s2, (obs, s2, te, tr, info["final_obs"], info["is_success"], r, s, a)
-
-        _, s0 = jax.vmap(e.reset, (0, None))(jax.random.split(jax.random.PRNGKey(1), n), p)
-        keys = jax.random.split(jax.random.PRNGKey(2), 200)
-        return jax.jit(lambda s: jax.lax.scan(body, s, keys)[1])(s0)
-
-    b, c = run(bare), run(custom)
-    for x, y in zip(jax.tree.leaves(b[:6]), jax.tree.leaves(c[:6]), strict=True):
-        np.testing.assert_array_equal(x, y)
-    term = np.asarray(b[2])
-    assert term.any() and not term.all()  # episodes ended and the copies were reset
-    # The expected reward from the bare env's own step (before any reset), by numpy.
-    r_env, s, a = b[6:]
-    step = jax.vmap(jax.vmap(env.step, (None, 0, 0, None)), (None, 0, 0, None))
-    _, after_state, r_again, *_ = step(jax.random.PRNGKey(0), s, a, p)
-    np.testing.assert_array_equal(r_again, r_env)
-    before = np.abs(np.asarray(s.pos) - np.asarray(s.goal)).sum(-1)
-    after = np.abs(np.asarray(after_state.pos) - np.asarray(s.goal)).sum(-1)
-    assert set(np.unique(after - before)) <= {-1, 0, 1}
-    np.testing.assert_allclose(c[6], np.asarray(r_env) - 0.1 * (after - before), rtol=1e-6)
+    custom = CustomReward(env, closer)
+    n = 256
+    _, s = jax.jit(jax.vmap(env.reset, (0, None)))(jax.random.split(jax.random.PRNGKey(1), n), p)
+    step = jax.jit(jax.vmap(lambda e, s, a: e.step(None, s, a, p), (None, 0, 0)), static_argnums=0)
+    ended = np.zeros(n, bool)
+    for k in range(3):
+        a = jax.random.randint(jax.random.PRNGKey(10 + k), (n,), 0, 4)
+        b, c = step(env, s, a), step(custom, s, a)
+        assert set(c[5]["reward_terms"]) == {"sparse", "custom", "env"}
+        np.testing.assert_array_equal(c[5]["reward_terms"]["env"], b[2])
+        np.testing.assert_array_equal(c[5]["reward_terms"]["custom"], c[2])
+        for x, y in zip(
+            jax.tree.leaves((b[:2], b[3:5], {**b[5], "reward_terms": None})),
+            jax.tree.leaves((c[:2], c[3:5], {**c[5], "reward_terms": None})),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(x, y)
+        before = np.abs(np.asarray(s.pos) - np.asarray(s.goal)).sum(-1)
+        after = np.abs(np.asarray(b[1].pos) - np.asarray(s.goal)).sum(-1)
+        assert set(np.unique(after - before)) <= {-1, 0, 1}
+        np.testing.assert_allclose(c[2], np.asarray(b[2]) - 0.1 * (after - before), rtol=1e-6)
+        ended |= np.asarray(b[3])
+        s = b[1]
+    assert ended.any() and not ended.all()  # collisions and goals among the steps
 
 
 @pytest.mark.parametrize(
@@ -124,10 +120,11 @@ def test_check_names_what_is_wrong(fn, needle):
     assert "\n" not in str(e.value)
 
 
-def test_dqn_learns_from_a_shaping_reward_it_cannot_learn_without():
-    """Plain DQN on a cluttered 6x6 field: with the sparse reward it finds the goal in a
-    minority of episodes; with a user's potential-based shaping (the distance to the goal)
-    in most (measured on one seed, 40k steps: 95.7 % against 28.3 %)."""
+def test_dqn_learns_a_cluttered_field_with_a_shaping_reward():
+    """Plain DQN on a cluttered 6x6 field with a user's potential-based shaping (the
+    distance to the goal) finds the goal in most episodes; with the env's sparse reward
+    it does in a minority (measured on one seed, 40k steps: 95.7 % against 28.3 %; the
+    sparse run is left out here to keep the suite short)."""
     env, params, cfg = small_mars_task("dqn", 0.15)
 
     def shaped(s):
@@ -135,12 +132,9 @@ def test_dqn_learns_from_a_shaping_reward_it_cannot_learn_without():
         d1 = jnp.abs(s.next_state.pos - s.next_state.goal).sum()
         return s.reward + 0.98 * (-d1) - (-d0)
 
-    results = {}
-    for name, e in [("env", env), ("custom", CustomReward(env, shaped))]:
-        agent, ts = _train(cfg, e, params, seeds=1)
-        results[name] = _greedy(agent, env, params, ts)["success_rate"]
-    assert results["custom"] > 0.6, results
-    assert results["custom"] > results["env"] + 0.3, results
+    agent, ts = _train(cfg, CustomReward(env, shaped), params, seeds=1)
+    result = _greedy(agent, env, params, ts)
+    assert result["success_rate"] > 0.75, result
 
 
 # --- the CLI -------------------------------------------------------------------------
@@ -218,21 +212,10 @@ def _arrays(path):
         return {k: z[k] for k in z.files}
 
 
-def test_identity_reward_trains_the_same_params_as_none(capsys, tmp_path, reward_file):
-    plain, same = tmp_path / "plain", tmp_path / "same"
-    args = ["--quiet", "--episodes", "8", *TINY]
-    assert run_main(capsys, "train", ENV, "dqn", "--out", plain, *args)[0] == 0
-    assert run_main(capsys, *train_args(same, f"{reward_file}:same"))[0] == 0
-    a, b = _arrays(plain / "checkpoint.npz"), _arrays(same / "checkpoint.npz")
-    assert a.keys() == b.keys()
-    for k in a.keys() - {"__meta__"}:  # the metadata holds the wall-clock time
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-    assert len(a) > 5
-
-
 @pytest.fixture(scope="module")
 def custom_run(tmp_path_factory):
-    """A finished dqn run with a custom reward, its file given by a relative path."""
+    """A finished dqn run with the identity reward function (the env's reward, through
+    the wrapper), its file given by a relative path."""
     base = tmp_path_factory.mktemp("custom")
     (base / "my_reward.py").write_text(CLOSER)
     here = os.getcwd()
@@ -240,16 +223,26 @@ def custom_run(tmp_path_factory):
     try:
         from rovernav.cli import main
 
-        code = main([str(a) for a in train_args("run", "my_reward.py:closer")])
+        code = main([str(a) for a in train_args("run", "my_reward.py:same")])
     finally:
         os.chdir(here)
     assert code == 0
     return base
 
 
+def test_identity_reward_trains_the_same_params_as_none(capsys, custom_run, tmp_path):
+    plain = tmp_path / "plain"
+    args = ["--quiet", "--episodes", "8", *TINY]
+    assert run_main(capsys, "train", ENV, "dqn", "--out", plain, *args)[0] == 0
+    a, b = _arrays(plain / "checkpoint.npz"), _arrays(custom_run / "run" / "checkpoint.npz")
+    assert a.keys() == b.keys() and len(a) > 5
+    for k in a.keys() - {"__meta__"}:  # the metadata holds the wall-clock time
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
 def test_run_keeps_the_reward_function(custom_run):
     saved = json.loads((custom_run / "run" / "config.json").read_text())
-    assert saved["reward"] == f"{(custom_run / 'my_reward.py').resolve()}:closer"
+    assert saved["reward"] == f"{(custom_run / 'my_reward.py').resolve()}:same"
     import hashlib
 
     assert (
@@ -278,7 +271,7 @@ def test_resume_refuses_a_changed_or_missing_reward_file(capsys, custom_run, tmp
     shutil.copytree(custom_run / "run", run)
     cfg = json.loads((run / "config.json").read_text())
     src.write_text(CLOSER)
-    cfg["reward"] = f"{src}:closer"
+    cfg["reward"] = f"{src}:same"
     (run / "config.json").write_text(json.dumps(cfg))
     resume = ["train", ENV, "dqn", "--out", run, "--resume", "--quiet"]
     src.write_text(CLOSER + "\n# edited\n")

@@ -456,8 +456,9 @@ def _check_same_reward(saved: RunConfig) -> None:
         ) from None
     if now != saved.reward_sha256:
         raise UserError(
-            f"--resume: the run's reward function file ({saved.reward}) has changed since "
-            "the run started; restore it, or start a new run in another --out"
+            f"--resume: the run's reward function file {source_path(saved.reward)} has "
+            "changed since the run started (a copy is the run's reward.py); restore it, or "
+            "start a new run in another --out"
         )
 
 
