@@ -20,7 +20,7 @@ demo: $(VENV)/.installed
 	$(BIN)/python -m rovernav.experiments.demo
 
 test: $(VENV)/.bench
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/python -m pytest
 
 bench: $(VENV)/.bench
