@@ -43,10 +43,9 @@ NOT_A_FUNCTION = 3
 """
 
 
-def closer(s):
-    before = jnp.abs(s.state.pos - s.state.goal).sum()
-    after = jnp.abs(s.next_state.pos - s.next_state.goal).sum()
-    return s.reward - 0.1 * (after - before)
+_USER = {}
+exec(CLOSER, _USER)  # the functions of the user's file, for the wrapper-level tests
+closer = _USER["closer"]
 
 
 def test_reward_of_hand_made_steps():

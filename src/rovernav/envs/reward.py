@@ -62,18 +62,13 @@ def source_path(spec: str) -> Path | None:
     return Path(origin) if origin else None
 
 
-def digest(spec: str) -> str | None:
-    """SHA-256 of the spec's source file, or None when it has no file (a module built
-    in); ``RewardSpecError`` when the file is missing."""
-    path = source_path(spec)
-    if path is None:
-        return None
-    if not path.is_file():
-        raise RewardSpecError(f"--reward {spec}: no such file {path}")
+def sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _first_line(e: BaseException) -> str:
+def first_line(e: BaseException) -> str:
+    """``Type: first line of the message`` of an exception from a user's code."""
     text = str(e).strip()
     line = text.splitlines()[0] if text else ""
     if isinstance(e, SyntaxError) and e.lineno:
@@ -98,15 +93,13 @@ def _module(spec: str):
         except Exception as e:  # the user's file: whatever it raises, say it in one line
             del sys.modules[name]
             raise RewardSpecError(
-                f"--reward {spec}: {path} does not load ({_first_line(e)})"
+                f"--reward {spec}: {path} does not load ({first_line(e)})"
             ) from None
         return module
     try:
         return importlib.import_module(where)
     except Exception as e:
-        raise RewardSpecError(
-            f"--reward {spec}: cannot import {where} ({_first_line(e)})"
-        ) from None
+        raise RewardSpecError(f"--reward {spec}: cannot import {where} ({first_line(e)})") from None
 
 
 def load(spec: str) -> Callable[[Any], Any]:

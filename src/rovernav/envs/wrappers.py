@@ -283,11 +283,16 @@ class CustomReward(Wrapper):
         self.fn = fn
         self.fn_name = name or getattr(fn, "__name__", "reward")
 
-    def step_env(self, key, state, action, params):
+    def _step(self, key, state, action, params):
+        """The env's step and ``fn``'s raw result for it."""
         prev = self.env.get_obs(state, params)
         obs, s, reward, term, trunc, info = self.env.step_env(key, state, action, params)
         step = RewardStep(prev, action, obs, reward, term, trunc, info, state, s, params)
-        new = jnp.asarray(self.fn(step), jnp.float32)
+        return (obs, s, reward, term, trunc, info), self.fn(step)
+
+    def step_env(self, key, state, action, params):
+        (obs, s, reward, term, trunc, info), out = self._step(key, state, action, params)
+        new = jnp.asarray(out, jnp.float32)
         info = dict(info)
         info["reward_terms"] = {**info.get("reward_terms", {}), "custom": new, "env": reward}
         return obs, s, new, term, trunc, info
@@ -295,20 +300,20 @@ class CustomReward(Wrapper):
     def check(self, params) -> None:
         """Trace one reset and step with ``fn`` (``jax.eval_shape``: nothing runs); a
         ``ValueError`` naming the problem if ``fn`` fails or returns other than one float."""
+        from rovernav.envs.reward import first_line
+
         name = self.fn_name
 
         def one(key):
-            obs, s = self.env.reset_env(key, params)
+            _, s = self.env.reset_env(key, params)
             action = self.env.action_space(params).sample(key)
-            obs2, s2, r, te, tr, info = self.env.step_env(key, s, action, params)
-            return self.fn(RewardStep(obs, action, obs2, r, te, tr, info, s, s2, params))
+            return self._step(key, s, action, params)[1]
 
         try:
             out = jax.eval_shape(one, jax.random.PRNGKey(0))
         except Exception as e:  # the user's code: any error is theirs to see, in one line
-            msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
             raise ValueError(
-                f"{name}: the reward function failed on a step ({type(e).__name__}: {msg})"
+                f"{name}: the reward function failed on a step ({first_line(e)})"
             ) from None
         leaves = jax.tree.leaves(out)
         if len(leaves) != 1 or not hasattr(leaves[0], "shape"):

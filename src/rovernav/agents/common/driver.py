@@ -441,24 +441,22 @@ def _check_same_reward(saved: RunConfig) -> None:
     """On ``--resume``, the run's reward function file must be the one it started with."""
     if saved.reward is None or saved.reward_sha256 is None:
         return
-    from rovernav.envs.reward import RewardSpecError, digest, source_path
+    from rovernav.envs.reward import RewardSpecError, sha256, source_path
 
     try:
-        now = digest(saved.reward)
-    except RewardSpecError:
-        try:
-            where = source_path(saved.reward)
-        except RewardSpecError:
-            where = saved.reward
+        path = source_path(saved.reward)
+    except RewardSpecError:  # its module no longer imports
+        path = None
+    if path is None or not path.is_file():
         raise UserError(
-            f"--resume: the run's reward function file {where} is missing (a copy is the "
-            "run's reward.py); restore it, or start a new run in another --out"
-        ) from None
-    if now != saved.reward_sha256:
+            f"--resume: the run's reward function file {path or saved.reward} is missing (a "
+            "copy is the run's reward.py); restore it, or start a new run in another --out"
+        )
+    if sha256(path) != saved.reward_sha256:
         raise UserError(
-            f"--resume: the run's reward function file {source_path(saved.reward)} has "
-            "changed since the run started (a copy is the run's reward.py); restore it, or "
-            "start a new run in another --out"
+            f"--resume: the run's reward function file {path} has changed since the run "
+            "started (a copy is the run's reward.py); restore it, or start a new run in "
+            "another --out"
         )
 
 
@@ -541,15 +539,17 @@ def train(
             )
         # Config is now fully validated; only now write anything.
         rc.agent_config = config_to_json(run.cfg)
+        reward_file = None  # the reward function's source file, kept with the run
         if rc.reward is not None:
-            from rovernav.envs.reward import digest, source_path
+            from rovernav.envs.reward import sha256, source_path
 
-            rc.reward_sha256 = digest(rc.reward)
+            reward_file = source_path(rc.reward)  # loaded by Run: it exists
+            rc.reward_sha256 = sha256(reward_file) if reward_file else None
         run.prepare()
         out.mkdir(parents=True, exist_ok=True)
         _write_json(out / "config.json", rc.to_json())
-        if rc.reward_sha256 is not None:  # the function's source, kept with the run
-            shutil.copyfile(source_path(rc.reward), out / "reward.py")
+        if reward_file is not None:
+            shutil.copyfile(reward_file, out / "reward.py")
         state = run.init(run.seed_keys())
         elapsed0 = 0.0
 
