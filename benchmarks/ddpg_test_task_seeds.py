@@ -3,11 +3,11 @@
 The task of ``tests/agents/test_ddpg.py::test_ddpg_learns_to_reach_targets_without_obstacles``
 (targets 0.3 m away, 15 s limit, 64-64 networks; read from that file, so the two cannot
 drift apart), with ``--steps`` and ``--margin`` in place of its budget and action margin, and
-``--mirror``, ``--n-step`` and ``--critic-form`` for the test's variants, trained for
-``--seeds`` vmapped seeds;
-a seed falls short when its greedy policy reaches fewer than 80 % of 200 targets (the
-test's line). Floating-point results differ between CPUs, so a test budget that holds on
-one machine can fail on another; this is the measurement behind the test's budget.
+``--mirror``, ``--n-step``, ``--critic-form``, ``--random-warmup`` and ``--inward-clip``
+for the test's variants and options, trained for ``--seeds`` vmapped seeds; a seed falls
+short when its greedy policy reaches fewer than 80 % of 200 targets (the test's line).
+Floating-point results differ between CPUs, so a test budget that holds on one machine
+can fail on another; this is the measurement behind the test's budget.
 
 Run: ``.venv/bin/python benchmarks/ddpg_test_task_seeds.py --seeds 16 --steps 96000
 --margin 0.25`` (a variant: ``... --mirror --n-step 4``)
@@ -38,11 +38,16 @@ def main():
     ap.add_argument("--mirror", action="store_true", help="DDPGConfig.mirror")
     ap.add_argument("--n-step", type=int, default=1, help="DDPGConfig.n_step")
     ap.add_argument("--critic-form", default="q", choices=("q", "advantage"))
+    ap.add_argument(
+        "--random-warmup", action="store_true", help="DDPGConfig.random_warmup (uniform actions)"
+    )
+    ap.add_argument("--inward-clip", action="store_true", help="DDPGConfig.inward_clip")
     a = ap.parse_args()
     env = PositionEnv(continuous=True)
     params = env.make_params(**LEARNING_TASK_ENV)
     budget = {"total_steps": a.steps, "buffer_size": a.steps, "action_margin": a.margin}
     variant = {"mirror": a.mirror, "n_step": a.n_step, "critic_form": a.critic_form}
+    variant |= {"random_warmup": a.random_warmup, "inward_clip": a.inward_clip}
     cfg = DDPGConfig(**{**LEARNING_TASK, **budget, **variant, "chunk_steps": 16_000})
     agent = make_train(cfg, env, params)
     t = time.perf_counter()

@@ -88,6 +88,37 @@ def test_action_margin_clips_forward_and_passes_the_gradient_back():
         DDPGConfig(**TINY, action_margin=-0.1).validate()
 
 
+def test_inward_clip_passes_back_only_the_gradient_into_the_box():
+    from rovernav.agents.ddpg import Actor
+
+    m = 0.25
+    actor = Actor(hidden=(), squash=("sigmoid", "tanh"), final_init=3e-3, margin=m, inward=True)
+    x = jnp.ones((1, 3))
+    params = actor.init(jax.random.PRNGKey(0), x)
+    k = jnp.zeros_like(params["params"]["Dense_0"]["kernel"])
+
+    def u_of(b):  # zero kernel: z = b
+        return actor.apply({"params": {"Dense_0": {"kernel": k, "bias": b}}}, x)[0]
+
+    sig3 = 1 / (1 + math.exp(-3.0))
+    dv, dw = (1 + m) * 2 * sig3 * (1 - sig3), (1 + m) * (1 - math.tanh(3.0) ** 2)
+    b = jnp.array([3.0, -3.0])  # u = (1.132, -1.244) before the clip: (1, -1) after
+    np.testing.assert_array_equal(np.asarray(u_of(b)), [1.0, -1.0])
+    # Loss sum(u): descent lowers both; v comes back into the box, w would leave it further.
+    np.testing.assert_allclose(jax.grad(lambda b: u_of(b).sum())(b), [dv, 0.0], rtol=1e-4)
+    # Loss -sum(u): the other way round.
+    np.testing.assert_allclose(jax.grad(lambda b: -u_of(b).sum())(b), [0.0, -dw], rtol=1e-4)
+    with pytest.raises(ConfigError, match="inward_clip needs action_margin"):
+        DDPGConfig(**TINY, inward_clip=True).validate()
+    # Inside the box every gradient passes, as straight through.
+    inside = jnp.array([0.5, -0.2])
+    s5 = 1 / (1 + math.exp(-0.5))
+    want = [(1 + m) * 2 * s5 * (1 - s5), (1 + m) * (1 - math.tanh(-0.2) ** 2)]
+    np.testing.assert_allclose(jax.grad(lambda b: u_of(b).sum())(inside), want, rtol=1e-5)
+    down = jax.grad(lambda b: -u_of(b).sum())(inside)
+    np.testing.assert_allclose(down, [-w for w in want], rtol=1e-5)
+
+
 def test_one_update_moves_the_targets_by_tau():
     cfg = DDPGConfig(**{**TINY, "tau": 0.25})
     agent = make_train(cfg, ENV, ENV.default_params)
@@ -187,6 +218,31 @@ def test_ou_noise_reverts_and_restarts():
     )
     n = np.asarray(g._next_noise(jnp.zeros((20_000, 2)), jax.random.PRNGKey(1)))
     assert abs(n.std() - 0.2) < 0.01 and abs(n.mean()) < 0.01
+
+
+def test_random_warmup_acts_uniformly_until_learning_starts():
+    # No noise: after the warm-up every action is the actor's own; 64 envs, 128 warm-up
+    # steps: two blocks of uniform actions over the whole box.
+    base = {**TINY, "num_envs": 64, "learning_starts": 128, "buffer_size": 256}
+    base |= {"noise": "gaussian", "noise_sigma": 0.0}
+    for warmup in (True, False):
+        agent = make_train(DDPGConfig(**base, random_warmup=warmup), ENV, ENV.default_params)
+        ts = jit_once(agent.init)(jax.random.PRNGKey(0))
+        block = jax.jit(agent._block)
+        for _ in range(2):  # the warm-up: no gradient step yet
+            ts, _ = block(ts, None)
+        ts, _ = jax.jit(agent._env_step)(ts)  # the first step after it
+        data = jax.tree.map(np.asarray, ts.buffer.data)
+        own = np.asarray(agent.actor_u(ts.params, data["obs"][:3]))
+        np.testing.assert_allclose(data["u"][2], own[2], rtol=1e-6, atol=1e-7)
+        if warmup:
+            u = data["u"][:2].reshape(-1, 2)
+            assert np.all(np.abs(u) <= 1.0)
+            # Uniform on [-1, 1]: mean 0, std 1/sqrt(3) = 0.577 (128 samples per action).
+            assert np.all(np.abs(u.mean(axis=0)) < 0.2), u.mean(axis=0)
+            assert np.all(np.abs(u.std(axis=0) - 0.577) < 0.1), u.std(axis=0)
+        else:
+            np.testing.assert_allclose(data["u"][:2], own[:2], rtol=1e-6, atol=1e-7)
 
 
 def test_config_is_checked_by_name():

@@ -190,6 +190,12 @@ class DDPGConfig(ChunkedBudget):
     ``u = clip((1 + m) squash(z), -1, 1)``, the gradient passing straight through the
     clip. 0 is the paper's actor, whose sigmoid reaches v_max only as z -> inf; with m > 0
     the bounds are reached at a finite z (m = 0.25: sigmoid 0.9, z = 2.2)."""
+    inward_clip: bool = False
+    """With ``action_margin``: the clip passes back only the gradient that points into the
+    box (Hausknecht and Stone 2016's zeroing of gradients at a bounded output), instead of
+    all of it. Straight through, a critic that wants more than the bound keeps pushing the
+    pre-activation out until the squash saturates and its gradient vanishes: the actor
+    stays at the bound for every input (measured in the module doc)."""
     n_step: int = 1
     """Steps of reward summed before the critic's target bootstraps (``replay.n_step``):
     ``y = r_t + ... + gamma^(n-1) r_{t+n-1} + gamma^n Q'(s_{t+n}, mu'(s_{t+n}))``, cut
@@ -224,6 +230,9 @@ class DDPGConfig(ChunkedBudget):
     both from the start)."""
     learning_starts: int = 10_000
     """Environment steps collected before the first gradient step (authors: 10,000)."""
+    random_warmup: bool = False
+    """Act uniformly at random in the action box until ``learning_starts`` (as TD3 and
+    Stable-Baselines3 do) instead of with the untrained actor plus noise (authors)."""
     train_freq: int = 1
     """Vector steps (each ``num_envs`` env steps) between blocks of gradient steps."""
     gradient_steps: int = 16
@@ -270,6 +279,8 @@ class DDPGConfig(ChunkedBudget):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+        if self.inward_clip and self.action_margin == 0:
+            raise ConfigError("inward_clip needs action_margin > 0 (without it nothing is clipped)")
         if self.noise not in ("ou", "gaussian"):
             raise ConfigError(f"noise must be 'ou' or 'gaussian', got {self.noise!r}")
         if any(s not in ("sigmoid", "tanh") for s in self.squash):
@@ -316,6 +327,7 @@ class Actor(nn.Module):
     squash: Sequence[str]  # per output unit: "sigmoid" or "tanh"
     final_init: float
     margin: float = 0.0  # DDPGConfig.action_margin
+    inward: bool = False  # DDPGConfig.inward_clip
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
@@ -327,8 +339,30 @@ class Actor(nn.Module):
         if self.margin == 0.0:
             return u
         u = (1.0 + self.margin) * u
+        if self.inward:
+            return clip_inward(u)
         # Clipped going forward, the identity going back (straight-through).
         return u + jax.lax.stop_gradient(jnp.clip(u, -1.0, 1.0) - u)
+
+
+@jax.custom_vjp
+def clip_inward(u: jax.Array) -> jax.Array:
+    """``clip(u, -1, 1)``; going back, the gradient passes where ``u`` is inside the box or
+    where following it (descent: ``u - lr g``) moves ``u`` back in, and is 0 where it would
+    move ``u`` further out."""
+    return jnp.clip(u, -1.0, 1.0)
+
+
+def _clip_inward_fwd(u):
+    return jnp.clip(u, -1.0, 1.0), u
+
+
+def _clip_inward_bwd(u, g):
+    outward = ((u > 1.0) & (g < 0.0)) | ((u < -1.0) & (g > 0.0))
+    return (jnp.where(outward, jnp.zeros_like(g), g),)
+
+
+clip_inward.defvjp(_clip_inward_fwd, _clip_inward_bwd)
 
 
 class Critic(nn.Module):
@@ -439,7 +473,11 @@ class DDPG:
         self.obs_half = jnp.asarray(np.where(scale_ok, (ohi - olo) / 2, 1.0), jnp.float32)
 
         self.actor = Actor(
-            tuple(config.actor_hidden), self.squash, config.final_init, config.action_margin
+            tuple(config.actor_hidden),
+            self.squash,
+            config.final_init,
+            config.action_margin,
+            config.inward_clip,
         )
         self.advantage = config.critic_form == "advantage"
         if self.advantage:
@@ -544,6 +582,10 @@ class DDPG:
         n = self.cfg.num_envs
         noise = self._next_noise(ts.noise, k_noise)
         u = jnp.clip(self.actor_u(ts.params, ts.obs) + noise, -1.0, 1.0)
+        if self.cfg.random_warmup:
+            k_noise, k_rand = jax.random.split(k_noise)
+            rand = jax.random.uniform(k_rand, u.shape, u.dtype, -1.0, 1.0)
+            u = jnp.where(ts.block < self.learn_after_blocks, rand, u)
         obs, env_state, reward, term, trunc, info = self.venv.step(
             k_env, ts.env_state, self.to_env(u), self.env_params
         )
