@@ -305,6 +305,11 @@ LEARNING_TASK = dict(
 #: each option alone. The advantage critic (``critic_form="advantage"``), tried for the
 #: study and dropped (README), keeps only its by-hand test below: its learning run here was
 #: the suite's longest test (55-82 s of a worker).
+#: The budget cannot be halved, and it holds for most seeds, not all: 16 seeds, AMD EPYC,
+#: 2026-12-20, at 48,000 steps 2 fell short with the mirror and 3 with 4-step targets; at
+#: 96,000 steps 2 with 4-step targets (seeds that never meet a target: ``agents/ddpg.py``,
+#: "Seeds that never learn"). The test's own seeds learn on the Intel Xeon and the AMD
+#: EPYC that this suite has run on.
 @pytest.mark.parametrize(
     ("mirror", "n_step", "seeds"), [(False, 1, 2), (True, 1, 1), (False, 4, 1)]
 )

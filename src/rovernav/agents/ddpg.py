@@ -92,6 +92,27 @@ use it. ``actor_delay = 100000`` with the plain critic in the free arena (mirror
 8 seeds): seed 6, which parks at v = 0 in ``results/pc18``, learns, but seeds 0 and 4 fail
 (53 of 64 test targets against pc18's 56 of 64 on seeds 0-7).
 
+Seeds that never learn (``random_warmup``, ``inward_clip``; both off by default and in the
+study). On the learning test's task (``benchmarks/ddpg_test_task_seeds.py``, 16 seeds,
+``action_margin`` 0.25, AMD EPYC, 2026-12-20) some seeds end at 0 % success. Two ways:
+the untrained actor with its noise circles and never meets a target, so the critic never
+sees one (training success 0 in every chunk, critic loss about 0.02); or the actor ends
+saturated, ``w = -w_max`` for every input (the straight-through gradient at the clip keeps
+pushing the pre-activation out until the tanh saturates). ``random_warmup`` acts
+uniformly in the box until ``learning_starts`` (TD3's and Stable-Baselines3's start; a
+uniform policy reaches about 5 % of these targets); ``inward_clip`` passes back through the
+clip only the gradient that moves the output back into the box (Hausknecht and Stone
+2016's zeroing). Seeds short of the test's 80 %, ``--seeds 16 --steps 48000`` (half the
+test's budget) with ``--n-step 4``: 3 (0.00, 0.00, 0.01), with ``--random-warmup`` 1 (a
+saturated actor), with both 0; ``--mirror``: 2 without, 0 with both; plain (one-step
+targets, plain networks): 9 without, 4 with both; at the test's 96,000 steps
+``--n-step 4`` leaves 2 of 16 short, with ``--random-warmup`` 1. In the position-control
+study, 4 seeds (0-3), the same seeds both ways, ``rovernav reproduce position-control
+--seeds 4`` against the same with both added to ``FULL["ddpg"]`` (a scratch edit): free arena 32 of 32 test targets either way, 19.90 s per
+target against 19.57 s and 1 of 4 TP1-TP3 tours against 4 of 4; obstacle arena 28 of 32
+against 24 of 32 and 2 of 4 tours against 0, but 27.12 s per target reached against
+23.19 s (seed 0: 45.47 s). Mixed, so the study keeps both off.
+
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
 script (Fco-Quiroga/gym-kheperaposition, ``Examples/Entrenamiento/DDPG_training.ipynb``,
