@@ -108,10 +108,11 @@ saturated actor), with both 0; ``--mirror``: 2 without, 0 with both; plain (one-
 targets, plain networks): 9 without, 4 with both; at the test's 96,000 steps
 ``--n-step 4`` leaves 2 of 16 short, with ``--random-warmup`` 1. In the position-control
 study, 4 seeds (0-3), the same seeds both ways, ``rovernav reproduce position-control
---seeds 4`` against the same with both added to ``FULL["ddpg"]`` (a scratch edit): free arena 32 of 32 test targets either way, 19.90 s per
-target against 19.57 s and 1 of 4 TP1-TP3 tours against 4 of 4; obstacle arena 28 of 32
-against 24 of 32 and 2 of 4 tours against 0, but 27.12 s per target reached against
-23.19 s (seed 0: 45.47 s). Mixed, so the study keeps both off.
+--seeds 4`` against the same with both added to ``FULL["ddpg"]`` (a scratch edit): free
+arena 32 of 32 test targets either way, 19.90 s per target against 19.57 s and 1 of 4
+TP1-TP3 tours against 4 of 4; obstacle arena 28 of 32 against 24 of 32 and 2 of 4 tours
+against 0, but 27.12 s per target reached against 23.19 s (seed 0: 45.47 s). Mixed, so
+the study keeps both off.
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
