@@ -222,16 +222,19 @@ def test_ou_noise_reverts_and_restarts():
 
 def test_random_warmup_acts_uniformly_until_learning_starts():
     # No noise: after the warm-up every action is the actor's own; 64 envs, 128 warm-up
-    # steps: two blocks of uniform actions over the whole box.
+    # steps: two blocks of uniform actions over the whole box. No gradient steps (the
+    # actor stays as initialised), so the program to compile is small.
     base = {**TINY, "num_envs": 64, "learning_starts": 128, "buffer_size": 256}
-    base |= {"noise": "gaussian", "noise_sigma": 0.0}
+    base |= {"noise": "gaussian", "noise_sigma": 0.0, "gradient_steps": 0}
     for warmup in (True, False):
         agent = make_train(DDPGConfig(**base, random_warmup=warmup), ENV, ENV.default_params)
-        ts = jit_once(agent.init)(jax.random.PRNGKey(0))
-        block = jax.jit(agent._block)
-        for _ in range(2):  # the warm-up: no gradient step yet
-            ts, _ = block(ts, None)
-        ts, _ = jax.jit(agent._env_step)(ts)  # the first step after it
+
+        def three_steps(ts, agent=agent):  # the two warm-up blocks, then one step after
+            ts, _ = agent._block(ts, None)
+            ts, _ = agent._block(ts, None)
+            return agent._env_step(ts)[0]
+
+        ts = jit_once(lambda k, agent=agent: three_steps(agent.init(k)))(jax.random.PRNGKey(0))
         data = jax.tree.map(np.asarray, ts.buffer.data)
         own = np.asarray(agent.actor_u(ts.params, data["obs"][:3]))
         np.testing.assert_allclose(data["u"][2], own[2], rtol=1e-6, atol=1e-7)
