@@ -181,6 +181,54 @@ def test_eval_of_seeds_gives_each_seed_and_the_ci_of_the_mean(run_dir, cli_main)
     assert "95 % CI of the mean over 2 seeds" in out
 
 
+def test_eval_by_path_length(run_dir, cli_main):
+    code, out, err = cli_main(
+        "eval", "--env", ENV, "--controller", "astar", "--episodes", 50,
+        "--by-path-length", 4, "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    bins = json.loads(out)["by_path_length"]
+    assert sum(b["episodes"] for b in bins) == 50
+    for b in bins:
+        lo, hi = b["path_length"]
+        assert hi - lo == 4 and lo % 4 == 0
+        # A* takes the shortest path: its steps fall in the bin's own range.
+        assert b["success_rate"] == 1.0 and lo <= b["mean_steps"] < hi, b
+    # A run's seeds meet the same scenes: the bins pool both seeds' episodes, and their
+    # weighted success is the mean of the seeds' rates.
+    code, out, err = cli_main(
+        "eval", "--run", run_dir, "--episodes", 30, "--by-path-length", 5, "--json"
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    bins = d["by_path_length"]
+    assert sum(b["episodes"] for b in bins) == 60
+    pooled = sum(b["success_rate"] * b["episodes"] for b in bins) / 60
+    assert pooled == pytest.approx(d["success_rate"])
+    code, out, _ = cli_main("eval", "--run", run_dir, "--episodes", 30, "--by-path-length", 5)
+    assert code == 0 and "by shortest path" in out
+    for b in bins:  # the table has a row per bin, named by its range of steps
+        lo, hi = b["path_length"]
+        assert f"│ {lo}-{hi - 1} " in out, out
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--env", ENV, "--controller", "astar", "--by-path-length", 0], "must be >= 1 step"),
+        (
+            ["--env", "rovernav/KheperaPositionContinuous-v0", "--controller", "ipc",
+             "--by-path-length", 10],
+            "has no shortest path (only the Mars ids do)",
+        ),
+    ],
+)  # fmt: skip
+def test_eval_by_path_length_refuses(cli_main, args, needle):
+    code, out, err = cli_main("eval", *args)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and needle in err, err
+
+
 def test_seed_cis_by_hand():
     from rovernav.cli import seed_cis
 

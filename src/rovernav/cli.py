@@ -80,6 +80,10 @@ class Eval:
     """Env parameter overrides, key=value (with --env)."""
     json: bool = False
     """Print JSON instead of a table."""
+    by_path_length: int | None = None
+    """Mars ids: also break the rates down by the scene's shortest path (A* steps; the
+    shortest tour on the multi-goal ids), in bins of this many steps (JSON:
+    ``by_path_length``, pooled over a run's seeds, which all meet the same scenes)."""
 
 
 @dataclass
@@ -305,13 +309,15 @@ def _ci_line(per_seed: list[dict], ci: dict[str, list[float]] | None = None) -> 
     return f"95 % CI of the mean over {len(per_seed)} seeds (bootstrap): " + ", ".join(parts)
 
 
-def _print_table(title: str, rows: dict[str, dict], note: str | None = None) -> None:
+def _print_table(
+    title: str, rows: dict[str, dict], note: str | None = None, first: str = "policy"
+) -> None:
     from rich.console import Console
     from rich.table import Table
 
     t = Table(title=title)
-    for c in ["policy", "success", "collision", "timeout", "steps to goal", "SPL", "episodes"]:
-        t.add_column(c, justify="right" if c != "policy" else "left", overflow="fold")
+    for c in [first, "success", "collision", "timeout", "steps to goal", "SPL", "episodes"]:
+        t.add_column(c, justify="right" if c != first else "left", overflow="fold")
 
     def num(v, fmt):
         return "-" if v is None or v != v else format(v, fmt)
@@ -353,17 +359,22 @@ def _controller(env_id: str, name: str, overrides: dict):
 
 
 def cmd_eval(a: Eval) -> int:
-    from rovernav.agents.common.driver import evaluate_policy, json_safe, load_run, mean_metrics
+    from rovernav.agents.common.driver import json_safe, load_run, mean_metrics, policy_episodes
+    from rovernav.evaluation.rollout import by_path_length, summarize
 
     if a.episodes < 1:
         raise CliError(f"--episodes must be >= 1, got {a.episodes}")
+    if a.by_path_length is not None and a.by_path_length < 1:
+        raise CliError(f"--by-path-length must be >= 1 step, got {a.by_path_length}")
     _check_source(a.run, a.controller, a.env)
     if a.run is not None and (a.density is not None or a.env_set):
         raise CliError("--density and --env-set go with --env; a --run is evaluated on its own env")
     if a.run is not None:
         run, state, _ = load_run(a.run)
+        _check_path_length_env(a, run.env, a.run)
         run.rc.eval_episodes = a.episodes
-        per_seed = run.evaluate(state)
+        res = run.eval_episodes(state)
+        per_seed = run.evaluate(state, res=res)
         result = {**mean_metrics(per_seed), "per_seed": per_seed}
         if len(per_seed) > 1:
             result["ci95"] = seed_cis(per_seed)
@@ -371,9 +382,13 @@ def cmd_eval(a: Eval) -> int:
         env, protocol_args = run.env, (run.agent.policy(), state.params, run.rc.seeds)
     else:
         env, params, pol = _controller(a.env, a.controller, _env_overrides(a.density, a.env_set))
-        result = evaluate_policy(env, params, pol, None, a.episodes)
+        _check_path_length_env(a, env, a.env)
+        res = policy_episodes(env, params, pol, None, a.episodes)
+        result = summarize(res)
         label = a.controller
         protocol_args = (pol, None, 1)
+    if a.by_path_length is not None:
+        result["by_path_length"] = by_path_length(res, a.by_path_length)
     if _is_position_env(env):
         from rovernav.experiments.position_control import run_test_protocol
 
@@ -389,7 +404,18 @@ def cmd_eval(a: Eval) -> int:
             _print_table(f"{label} on {a.env}: evaluation on fresh scenes", {label: result})
         if "test_targets" in result:
             _print_protocol(label, result["test_targets"])
+        if "by_path_length" in result:
+            bins = result["by_path_length"]
+            rows = {f"{b['path_length'][0]}-{b['path_length'][1] - 1}": b for b in bins}
+            title = f"{label}: by shortest path (all seeds' episodes pooled)"
+            _print_table(title, rows, first="shortest path (steps)")
     return 0
+
+
+def _check_path_length_env(a: Eval, env, source) -> None:
+    """``--by-path-length`` needs episodes with a shortest path: the Mars worlds."""
+    if a.by_path_length is not None and _is_position_env(env):
+        raise CliError(f"--by-path-length: {source} has no shortest path (only the Mars ids do)")
 
 
 def _is_position_env(env) -> bool:

@@ -117,3 +117,30 @@ def summarize(res: dict[str, Any]) -> dict[str, float]:
         "spl": float(spl.mean()) if n and np.isfinite(shortest).all() else float("nan"),
         "episodes": int(n),
     }
+
+
+def by_path_length(res: dict[str, Any], width: int) -> list[dict[str, Any]]:
+    """``summarize`` of the episodes binned by their scene's shortest path (``shortest``:
+    the A* / BFS path or tour length in steps), bins ``[lo, lo + width)`` from 0 up to the
+    longest; empty bins left out. Where a success rate falls with the path length, the
+    failures are on the long trips (e.g. a policy that loops there), not spread evenly.
+
+    ``res`` may carry a leading seed axis: every seed of a run meets the same scenes, so the
+    pooled rates of a bin are the mean over seeds of each seed's rate there. Raises
+    ``ValueError`` for ``width < 1`` or episodes without a finite shortest path (the
+    Khepera worlds have none)."""
+    if int(width) < 1:
+        raise ValueError(f"the bin width must be >= 1 step, got {width}")
+    shortest = np.asarray(res["shortest"], np.float64).ravel()
+    if shortest.size == 0 or not np.isfinite(shortest).all():
+        raise ValueError("these episodes have no shortest path length (only the Mars worlds do)")
+    flat = {k: np.asarray(res[k]).ravel() for k in ("success", "collision", "timeout", "steps")}
+    flat["shortest"] = shortest
+    which = (shortest // int(width)).astype(np.int64)
+    out = []
+    for b in np.unique(which):
+        m = which == b
+        lo = int(b) * int(width)
+        one = summarize({k: v[m] for k, v in flat.items()})
+        out.append({"path_length": [lo, lo + int(width)], **one})
+    return out

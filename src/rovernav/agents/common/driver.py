@@ -243,14 +243,20 @@ class Run:
     def seed_keys(self):
         return jax.vmap(jax.random.PRNGKey)(np.arange(self.rc.seeds))
 
-    def evaluate(self, state, episodes: int | None = None) -> list[dict[str, float]]:
-        """Greedy evaluation of every seed on the same fresh scenes."""
+    def eval_episodes(self, state, episodes: int | None = None) -> dict[str, np.ndarray]:
+        """``rollout``'s per-episode arrays of every seed's greedy policy (leading axis the
+        seed) on the same fresh scenes."""
         n = self.rc.eval_episodes if episodes is None else episodes
         policy = self.agent.policy()
         key = jax.random.PRNGKey(EVAL_KEY)
         run = lambda p: rollout(self.env, self.eval_params, policy, p, key, n)  # noqa: E731
         fn = self.over_seeds(run, once=True)
-        res = jax.device_get(fn(state.params))
+        return jax.device_get(fn(state.params))
+
+    def evaluate(self, state, episodes: int | None = None, res=None) -> list[dict[str, float]]:
+        """Greedy evaluation of every seed on the same fresh scenes (``res``: the arrays of
+        ``eval_episodes`` when already played)."""
+        res = self.eval_episodes(state, episodes) if res is None else res
         out = []
         for s in range(self.rc.seeds):
             one = summarize(jax.tree.map(lambda x, s=s: x[s], res))
@@ -258,10 +264,16 @@ class Run:
         return out
 
 
+def policy_episodes(env, params, policy, policy_params, episodes: int) -> dict[str, np.ndarray]:
+    """``rollout``'s per-episode arrays of one policy on the evaluation scenes every agent
+    and controller meets."""
+    key = jax.random.PRNGKey(EVAL_KEY)
+    return jax.device_get(rollout(env, params, policy, policy_params, key, episodes))
+
+
 def evaluate_policy(env, params, policy, policy_params, episodes: int) -> dict[str, float]:
     """Metrics of one policy on the evaluation scenes every agent and controller meets."""
-    key = jax.random.PRNGKey(EVAL_KEY)
-    return summarize(jax.device_get(rollout(env, params, policy, policy_params, key, episodes)))
+    return summarize(policy_episodes(env, params, policy, policy_params, episodes))
 
 
 def mean_metrics(per_seed: list[dict[str, float]]) -> dict[str, float]:
