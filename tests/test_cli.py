@@ -147,6 +147,13 @@ def test_train_writes_the_run(run_dir):
     keys = {"success_rate", "collision_rate", "timeout_rate", "mean_steps", "spl", "episodes"}
     assert keys <= set(s["mean"]) and keys <= set(s["per_seed"][0])
     assert s["wall_clock_s"] > 0
+    # The final evaluation by trip length (10-step bins), both seeds' episodes pooled.
+    bins = s["by_path_length"]
+    n = s["mean"]["episodes"]
+    assert sum(b["episodes"] for b in bins) == n
+    assert all(b["path_length"][0] % 10 == 0 for b in bins)
+    pooled = sum(b["success_rate"] * b["episodes"] for b in bins) / n
+    assert pooled == pytest.approx(s["mean"]["success_rate"])
     cfg = json.loads((run_dir / "config.json").read_text())["agent_config"]
     assert (cfg["total_steps"], cfg["hidden"], cfg["buffer_size"]) == (2000, [16], 2000)
     rows = (run_dir / "metrics.csv").read_text().splitlines()

@@ -74,7 +74,8 @@ def test_study_writes_every_table_and_figure(study):
                     _value(rows, task, arena, method, metric)
     # Learned cells went through the runner; their training rows are there too.
     for c in pc.cells(1, True):
-        assert (out / "cells" / c.name / "summary.json").exists()
+        summary = json.loads((out / "cells" / c.name / "summary.json").read_text())
+        assert "by_path_length" not in summary  # the Khepera worlds have no shortest path
     assert {r["agent"] for r in rows if r["table"] == "training"} == set(pc.LEARNED)
     text = (out / "report.md").read_text()
     for title in pc.build_tables(result["rows"]):

@@ -142,6 +142,38 @@ def test_results_csv_long_form(tmp_path):
     text = gdh_dqn.write_report(tmp_path, {"quick": True}, cells, rows, panels, walls, 1.0)
     assert "single-goal" in text and (tmp_path / "curves-single-goal.png").exists()
     assert "**Quick run**" in text  # a quick run says it proves nothing
+    # The by-path-length table: its cells' episodes add up to 2 seeds x 40 scenes.
+    section = text.split("## Greedy success by the shortest path's length")[1].split("## ")[0]
+    row = next(line for line in section.splitlines() if line.startswith("| DQN-HER |"))
+    assert sum(int(c.split("(")[1].rstrip(") ")) for c in row.split("|")[2:-1] if "(" in c) == 80
+
+
+def test_path_length_tables_by_hand(tmp_path):
+    from rovernav.experiments import gdh_dqn
+
+    def cell(agent, bins):
+        c = Cell("single-goal", "rovernav/Mars-10x10-v0", agent, 2, TINY)
+        d = tmp_path / "cells" / c.name
+        d.mkdir(parents=True)
+        rows = [
+            {"path_length": [lo, lo + 10], "success_rate": r, "episodes": n} for lo, r, n in bins
+        ]
+        (d / "summary.json").write_text(json.dumps({"by_path_length": rows}))
+        return c
+
+    her = cell("dqn-her", [(0, 0.95, 20), (10, 0.5, 4)])
+    dqn = cell("dqn", [(0, 0.1, 20), (20, 0.0, 1)])
+    old = Cell("single-goal", "rovernav/Mars-10x10-v0", "dqn-shape", 2, TINY)  # no summary
+    assert gdh_dqn.path_length_tables(tmp_path, [her, dqn, old]) == [
+        "single-goal 10x10:",
+        "",
+        "| agent | 0-9 | 10-19 | 20-29 |\n"
+        "|---|---|---|---|\n"
+        "| DQN-HER | 95.0 (20) | 50.0 (4) | - |\n"
+        "| DQN | 10.0 (20) | - | 0.0 (1) |",
+        "",
+    ]
+    assert gdh_dqn.path_length_tables(tmp_path, [old]) == []
 
 
 def test_paper_claims_checked_by_hand():

@@ -271,6 +271,33 @@ def budget_line(cell_list: list[Cell]) -> str:
     return ", ".join(f"{k} {v:,}" for k, v in seen.items())
 
 
+def path_length_tables(out: Path, cell_list: list[Cell]) -> list[str]:
+    """Markdown: per table and scene, each agent's greedy success by the shortest path
+    (A* path or tour) of the evaluation scenes, from its cell's ``summary.json``
+    (``by_path_length``, pooled over seeds): ``success % (episodes)`` per bin. Cells trained
+    before the summary had it are left out; no cell with it, no lines."""
+    groups: dict[tuple[str, str], dict[str, list[dict]]] = {}
+    for c in cell_list:
+        f = out / "cells" / c.name / "summary.json"
+        bins = json.loads(f.read_text()).get("by_path_length") if f.exists() else None
+        if bins:
+            groups.setdefault((c.table, size_of(c.env_id)), {})[c.agent] = bins
+    lines = []
+    for (table, size), by_agent in groups.items():
+        edges = sorted({tuple(b["path_length"]) for bins in by_agent.values() for b in bins})
+        header = ["agent", *(f"{lo}-{hi - 1}" for lo, hi in edges)]
+        body = []
+        for agent, bins in by_agent.items():
+            at = {tuple(b["path_length"]): b for b in bins}
+            rates = [
+                f"{100 * at[e]['success_rate']:.1f} ({at[e]['episodes']})" if e in at else "-"
+                for e in edges
+            ]
+            body.append([agent.upper(), *rates])
+        lines += [f"{table} {size}:", "", report.markdown_table(header, body), ""]
+    return lines
+
+
 #: The paper's ordering of each table's agents, best first.
 ORDER = {"single-goal": ("dqn-her", "dqn-shape", "dqn"), "multi-goal": MULTI_AGENTS}
 
@@ -376,6 +403,18 @@ def write_report(
     checks = ordering_lines(rows, cell_list)
     if checks:
         parts += ["## The paper's claims, checked on this run", "", *checks, ""]
+    by_path = path_length_tables(out, cell_list)
+    if by_path:
+        parts += [
+            "## Greedy success by the shortest path's length",
+            "",
+            "Greedy success (%) on the evaluation scenes binned by their shortest path in "
+            "steps (A*'s path; on the multi-goal scenes the shortest tour), all seeds' "
+            "episodes pooled (they meet the same scenes; episodes in parentheses): where "
+            "an agent falls short, on the long trips or everywhere.",
+            "",
+            *by_path,
+        ]
     parts += [
         "## Wall-clock per cell",
         "",

@@ -30,10 +30,13 @@ from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
 from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
 from rovernav.envs.gym import make_env
-from rovernav.evaluation.rollout import METRIC_KEYS, rollout, summarize
+from rovernav.evaluation.rollout import METRIC_KEYS, by_path_length, rollout, summarize
 
 #: Key of the scenes every evaluation uses: all agents and controllers meet the same ones.
 EVAL_KEY = 20240806
+#: Bin width (steps of the shortest path) of ``summary.json``'s ``by_path_length`` on the
+#: Mars worlds: the final evaluation's rates by trip length, pooled over seeds.
+PATH_BIN = 10
 #: Key of the training scene bank (disjoint draws from the evaluation scenes).
 BANK_KEY = 7
 
@@ -626,7 +629,8 @@ def train(
     wall = elapsed0 + time.perf_counter() - t0
     if stop < n_chunks:
         return {"stopped_at_chunk": stop - 1, "wall_clock_s": wall}
-    per_seed = run.evaluate(state)
+    res = run.eval_episodes(state)
+    per_seed = run.evaluate(state, res=res)
     summary = {
         "env_id": rc.env_id,
         "agent": rc.agent,
@@ -635,5 +639,7 @@ def train(
         "mean": mean_metrics(per_seed),
         "wall_clock_s": wall,
     }
+    if np.isfinite(np.asarray(res["shortest"], np.float64)).all():  # the Mars worlds
+        summary["by_path_length"] = by_path_length(res, PATH_BIN)
     _write_json(out / "summary.json", summary)
     return summary
