@@ -136,6 +136,9 @@ class Reproduce:
     ray: str | None = None
     """Run the cells as Ray tasks: `--ray` alone starts a local Ray instance, `--ray HOST:PORT`
     joins a cluster."""
+    jobs: int | None = None
+    """Cells trained at a time, each in a worker process of this machine (default: one per
+    core with --quick, whose short cells are mostly compiling; 1 otherwise)."""
     quiet: bool = False
     """No progress bars."""
 
@@ -605,7 +608,9 @@ def cmd_reproduce(a: Reproduce) -> int:
     module = importlib.import_module(STUDIES[a.study][0])
     out = a.out or Path("results") / (a.study + ("-quick" if a.quick else ""))
     _check_writable(out, folder=True)
-    module.reproduce(out, a.seeds, a.quick, a.ray, progress=not a.quiet)
+    if a.jobs is not None and a.jobs < 1:
+        raise CliError(f"--jobs must be >= 1, got {a.jobs}")
+    module.reproduce(out, a.seeds, a.quick, a.ray, progress=not a.quiet, jobs=a.jobs)
     return 0
 
 

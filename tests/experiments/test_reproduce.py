@@ -48,6 +48,22 @@ def test_ray_matches_in_process(in_process, tmp_path):
         assert a == b
         for k in ca:
             np.testing.assert_array_equal(ca[k], cb[k])
+        # The trained policies come back too (the position study's test runs load them).
+        assert (tmp_path / "cells" / c.name / "checkpoint.npz").exists()
+
+
+def test_worker_processes_match_in_process(in_process, tmp_path):
+    logs = []
+    walls = run_cells(CELLS, tmp_path, log=logs.append, jobs=2)
+    assert sorted(walls) == sorted(c.name for c in CELLS) and min(walls.values()) > 0
+    assert any("2 at a time in worker processes" in line for line in logs)
+    for c in CELLS:
+        a, ca = results(in_process, c)
+        b, cb = results(tmp_path, c)
+        assert a == b
+        for k in ca:
+            np.testing.assert_array_equal(ca[k], cb[k])
+        assert (tmp_path / "cells" / c.name / "cell_wall.json").exists()
 
 
 def test_finished_cells_are_reused_and_unfinished_rerun(in_process, tmp_path):
@@ -90,6 +106,8 @@ def test_cells_trained_with_other_settings_are_refused_untouched(in_process, tmp
     [
         (["reproduce", "no-such-study"], "unknown study 'no-such-study'", False),
         (["reproduce", "gdh-dqn", "--seeds", "0"], "--seeds must be >= 1", False),
+        (["reproduce", "gdh-dqn", "--quick", "--jobs", "0"], "--jobs must be >= 1", False),
+        (["reproduce", "gdh-dqn", "--quick", "--jobs", "2", "--ray"], "--ray, Ray does", False),
         # Ray's client in a process of its own, as the user meets it (and not in this one).
         (["reproduce", "gdh-dqn", "--quick", "--ray", "127.0.0.1:1"], "cannot reach a Ray", True),
         (["reproduce", "gdh-dqn", "--quick", "--ray", "nonsense"], "is not HOST:PORT", True),

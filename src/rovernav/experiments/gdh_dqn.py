@@ -461,9 +461,16 @@ def print_tables(rows, cell_list: list[Cell]) -> None:
 
 
 def reproduce(
-    out: Path, seeds: int | None, quick: bool, ray_address: str | None, progress: bool = True
+    out: Path,
+    seeds: int | None,
+    quick: bool,
+    ray_address: str | None,
+    progress: bool = True,
+    jobs: int | None = None,
 ) -> dict[str, Any]:
-    settings, cell_list, _, t0 = train_study(NAME, cells, out, seeds, quick, ray_address, progress)
+    settings, cell_list, _, t0 = train_study(
+        NAME, cells, out, seeds, quick, ray_address, progress, jobs
+    )
     total = time.perf_counter() - t0
     rows, panels, walls = collect(out, cell_list)
     report.write_results_csv(out / "results.csv", rows)

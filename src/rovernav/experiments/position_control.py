@@ -1308,11 +1308,12 @@ def reproduce(
     quick: bool,
     ray_address: str | None,
     progress: bool = True,
+    jobs: int | None = None,
 ) -> dict[str, Any]:
     """Train (or reuse) every learned cell, run every method's test runs, write
     ``results.csv``, ``report.md`` and the figures into ``out``."""
     settings, cell_list, ran, t0 = train_study(
-        NAME, cells, out, seeds, quick, ray_address, progress
+        NAME, cells, out, seeds, quick, ray_address, progress, jobs
     )
     measured = cell_walls(out, ran)
     test = evaluate_methods(out, cell_list)

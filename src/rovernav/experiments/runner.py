@@ -6,11 +6,13 @@ finished when its ``summary.json`` exists. A killed reproduction restarts at the
 unfinished cell: finished cells are reused, and an unfinished in-process cell resumes from
 its last checkpoint.
 
-Cells run in this process one after another, or, with ``ray_address``, as Ray tasks (a
-local Ray instance for ``"local"``, a cluster otherwise). A Ray task trains in a scratch
-folder on its worker and returns the cell's result files, which this process writes into
-``OUT/cells``; so workers need no shared filesystem, and a cell interrupted on a worker is
-run again from its start.
+Cells run in this process one after another; with ``jobs`` > 1, that many at a time in
+worker processes of this machine, each in its own folder as in this process; or, with
+``ray_address``, as Ray tasks (a local Ray instance for ``"local"``, a cluster otherwise).
+A Ray task trains in a scratch folder on its worker and returns the cell's result files
+(its checkpoint among them: the position study's test runs load the trained policies),
+which this process writes into ``OUT/cells``; so Ray's workers need no shared filesystem,
+and a cell interrupted on one is run again from its start.
 """
 
 from __future__ import annotations
@@ -32,7 +34,14 @@ import jax
 from rovernav.agents.common.driver import RunConfig, UserError, train
 
 #: Files of a finished cell (the checkpoint stays behind: it is large and only for resume).
-RESULT_FILES = ("config.json", "metrics.csv", "curve.npz", "summary.json", "cell_wall.json")
+RESULT_FILES = (
+    "config.json",
+    "metrics.csv",
+    "curve.npz",
+    "checkpoint.npz",  # the trained policies: the position study's test runs load them
+    "summary.json",
+    "cell_wall.json",
+)
 
 
 @dataclass(frozen=True)
@@ -246,8 +255,10 @@ def run_cells(
     ray_address: str | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    jobs: int = 1,
 ) -> dict[str, float]:
-    """Run every unfinished cell; returns the wall-clock of the cells run now."""
+    """Run every unfinished cell; returns the wall-clock of the cells run now. ``jobs`` > 1
+    (without Ray): that many cells at a time, each in a worker process of this machine."""
     check_cells(out, cells)
     todo = [c for c in cells if not cell_done(out, c)]
     for c in cells:
@@ -256,11 +267,46 @@ def run_cells(
     walls: dict[str, float] = {}
     if not todo:
         return walls
-    if ray_address is None:
-        with _shared_compilation_cache():
+    if ray_address is not None:
+        return _run_cells_ray(todo, out, ray_address, log)
+    with _shared_compilation_cache():
+        if jobs > 1 and len(todo) > 1:
+            _run_in_workers(todo, out, min(jobs, len(todo)), log, walls)
+        else:
             _run_in_process(todo, out, progress, log, walls)
-        return walls
-    return _run_cells_ray(todo, out, ray_address, log)
+    return walls
+
+
+def _worker_init(cache_dir: str | None) -> None:
+    """A worker process shares the study's compilation cache (``_shared_compilation_cache``)."""
+    if cache_dir:
+        jax.config.update("jax_compilation_cache_dir", cache_dir)
+
+
+def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
+    """The cells ``jobs`` at a time in worker processes (``spawn``: a fresh JAX each), each
+    trained in its own folder as in this process (``_train_cell_in_place``: resumed from its
+    checkpoint, ``summary.json`` written last). Compiling is single-threaded, so short cells
+    (``--quick``) gain from the second core; a worker's arithmetic is this process's, so the
+    results are the same."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    cache = jax.config.jax_compilation_cache_dir
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache,)) as pool:
+        futures = {pool.submit(_train_cell_in_place, asdict(c), str(out)): c for c in todo}
+        log(f"  {len(todo)} cells, {jobs} at a time in worker processes")
+        for n, f in enumerate(cf.as_completed(futures), 1):
+            c = futures[f]
+            try:
+                walls[c.name] = f.result()
+            except Exception as e:  # noqa: BLE001 - a failed cell: report it in one line
+                for other in futures:
+                    other.cancel()
+                msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+                raise UserError(f"cell {c.name} failed in a worker process: {msg}") from None
+            log(f"  done    {c.name} ({n}/{len(todo)}, {walls[c.name]:.0f} s)")
 
 
 def train_study(
@@ -271,16 +317,28 @@ def train_study(
     quick: bool,
     ray_address: str | None,
     progress: bool = True,
+    jobs: int | None = None,
 ) -> tuple[dict[str, Any], list[Cell], dict[str, float], float]:
     """The training half of ``rovernav reproduce STUDY``, the same for every study.
 
-    Seeds per cell default to 10 (2 with ``quick``); every check (seeds, the folder's
+    Seeds per cell default to 10 (2 with ``quick``); every check (seeds, jobs, the folder's
     settings and cells, the Ray address) runs before anything is written; ``study.json``
     marks the folder as this reproduction; then the unfinished cells run (``run_cells``).
+    ``jobs`` cells run at a time, each in a worker process; by default one per usable core
+    with ``quick`` (its short cells are mostly compiling, one core each) and 1 otherwise
+    (a full cell's training already uses every core: its seeds are split over them).
     Returns ``(settings, cells, wall-clock of the cells run now, start time)``."""
     n = seeds if seeds is not None else (2 if quick else 10)
     if n < 1:
         raise UserError(f"--seeds must be >= 1, got {n}")
+    if jobs is not None and jobs < 1:
+        raise UserError(f"--jobs must be >= 1, got {jobs}")
+    if jobs is not None and jobs > 1 and ray_address is not None:
+        raise UserError("--jobs runs cells in processes of this machine; with --ray, Ray does")
+    if jobs is None:
+        from rovernav._devices import usable_cpus
+
+        jobs = usable_cpus() if quick else 1
     settings = {"study": name, "quick": quick, "seeds": n}
     check_output(out, settings)
     cell_list = make_cells(n, quick)
@@ -290,7 +348,7 @@ def train_study(
         out.mkdir(parents=True, exist_ok=True)
         if not (out / "study.json").exists():
             (out / "study.json").write_text(json.dumps(settings) + "\n")
-        ran = run_cells(cell_list, out, ray_address, progress=progress)
+        ran = run_cells(cell_list, out, ray_address, progress=progress, jobs=jobs)
     return settings, cell_list, ran, t0
 
 
@@ -323,15 +381,24 @@ def _shared_compilation_cache():
 
 def _run_in_process(todo, out, progress, log, walls) -> None:
     for i, c in enumerate(todo):
-        cell_dir = out / "cells" / c.name
-        resume = (cell_dir / "checkpoint.npz").exists()
-        t0 = time.perf_counter()
+        resume = (out / "cells" / c.name / "checkpoint.npz").exists()
         log(f"  [{i + 1}/{len(todo)}] {c.name}{' (resume)' if resume else ''}")
-        if cell_dir.exists() and not resume:
-            shutil.rmtree(cell_dir)  # started but no checkpoint yet: nothing to keep
-        train(c.run_config(), cell_dir, resume=resume, progress=progress)
-        walls[c.name] = time.perf_counter() - t0
-        _write_wall(cell_dir, walls[c.name])
+        walls[c.name] = _train_cell_in_place(asdict(c), str(out), progress)
+
+
+def _train_cell_in_place(cell_dict: dict[str, Any], out: str, progress: bool = False) -> float:
+    """Train one cell in its folder of ``out``, resuming from its checkpoint if it has one;
+    its wall-clock (also written beside it). In this process, or in a worker's."""
+    cell = Cell(**cell_dict)
+    cell_dir = Path(out) / "cells" / cell.name
+    resume = (cell_dir / "checkpoint.npz").exists()
+    t0 = time.perf_counter()
+    if cell_dir.exists() and not resume:
+        shutil.rmtree(cell_dir)  # started but no checkpoint yet: nothing to keep
+    train(cell.run_config(), cell_dir, resume=resume, progress=progress)
+    wall = time.perf_counter() - t0
+    _write_wall(cell_dir, wall)
+    return wall
 
 
 def _run_cells_ray(todo: list[Cell], out: Path, address: str, log) -> dict[str, float]:
