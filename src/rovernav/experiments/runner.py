@@ -33,7 +33,8 @@ import jax
 
 from rovernav.agents.common.driver import RunConfig, UserError, train
 
-#: Files of a finished cell (the checkpoint stays behind: it is large and only for resume).
+#: Files of a finished cell that a Ray task sends back (the checkpoint is large, 170 MB for
+#: a 4-seed Khepera cell, but the position study's test runs need its trained policies).
 RESULT_FILES = (
     "config.json",
     "metrics.csv",
