@@ -39,17 +39,22 @@ def in_process(tmp_path_factory):
     return out
 
 
-def test_ray_matches_in_process(in_process, tmp_path):
-    pytest.importorskip("ray")
-    run_cells(CELLS, tmp_path, ray_address="local", log=lambda s: None)
+def assert_same_cells(a_dir, b_dir, also: str):
+    """Every cell of ``b_dir`` has ``a_dir``'s per-seed summaries and curves, and ``also``."""
     for c in CELLS:
-        a, ca = results(in_process, c)
-        b, cb = results(tmp_path, c)
+        a, ca = results(a_dir, c)
+        b, cb = results(b_dir, c)
         assert a == b
         for k in ca:
             np.testing.assert_array_equal(ca[k], cb[k])
-        # The trained policies come back too (the position study's test runs load them).
-        assert (tmp_path / "cells" / c.name / "checkpoint.npz").exists()
+        assert (b_dir / "cells" / c.name / also).exists()
+
+
+def test_ray_matches_in_process(in_process, tmp_path):
+    pytest.importorskip("ray")
+    run_cells(CELLS, tmp_path, ray_address="local", log=lambda s: None)
+    # The trained policies come back too (the position study's test runs load them).
+    assert_same_cells(in_process, tmp_path, also="checkpoint.npz")
 
 
 def test_worker_processes_match_in_process(in_process, tmp_path):
@@ -57,13 +62,7 @@ def test_worker_processes_match_in_process(in_process, tmp_path):
     walls = run_cells(CELLS, tmp_path, log=logs.append, jobs=2)
     assert sorted(walls) == sorted(c.name for c in CELLS) and min(walls.values()) > 0
     assert any("2 at a time in worker processes" in line for line in logs)
-    for c in CELLS:
-        a, ca = results(in_process, c)
-        b, cb = results(tmp_path, c)
-        assert a == b
-        for k in ca:
-            np.testing.assert_array_equal(ca[k], cb[k])
-        assert (tmp_path / "cells" / c.name / "cell_wall.json").exists()
+    assert_same_cells(in_process, tmp_path, also="cell_wall.json")
 
 
 def test_finished_cells_are_reused_and_unfinished_rerun(in_process, tmp_path):
