@@ -125,6 +125,7 @@ def test_help_on_every_command(capsys):
         "list": "",
         "train": "ENV AGENT",
         "eval": "",
+        "compare": "RUN_A [RUN_B]",
         "render": "",
         "plot": "RUN [RUN ...]",
         "reproduce": "STUDY",
@@ -234,6 +235,66 @@ def test_eval_by_path_length_refuses(cli_main, args, needle):
     code, out, err = cli_main("eval", *args)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and needle in err, err
+
+
+def test_compare_a_run_with_its_copy_and_with_a_star(run_dir, tmp_path, cli_main):
+    import shutil
+
+    twin = tmp_path / "twin"
+    shutil.copytree(run_dir, twin)
+    code, out, err = cli_main("compare", run_dir, twin, "--episodes", 30, "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert (d["a"], d["b"]) == (f"dqn-her ({run_dir.name})", "dqn-her (twin)")
+    assert d["episodes"] == 30 and d["seeds"] == [2, 2]
+    _, ev, _ = cli_main("eval", "--run", run_dir, "--episodes", 30, "--json")
+    ev = json.loads(ev)
+    for k, m in d["metrics"].items():
+        # The same policies on the same scenes: equal means, a difference of 0 inside its
+        # CI, equal odds, and every scene tied.
+        assert m["a"] == m["b"] == pytest.approx(ev[k]), k
+        assert m["difference"] == 0 and m["ci_low"] <= 0 <= m["ci_high"], k
+        assert m["p_a_better"] == 0.5, k
+    assert d["scenes"] == {"a_better": 0, "b_better": 0, "tied": 30}
+    code, out, err = cli_main(
+        "compare", run_dir, "--controller", "astar", "--episodes", 30, "--json"
+    )
+    assert code == 0, err
+    d = json.loads(out)
+    s = d["metrics"]["success_rate"]
+    assert d["b"] == "astar" and d["seeds"] == [2, 1]
+    assert s["b"] == 1.0 and d["metrics"]["spl"]["b"] == 1.0
+    assert s["a"] == pytest.approx(ev["success_rate"]) and s["difference"] == pytest.approx(
+        ev["success_rate"] - 1.0
+    )
+    code, out, err = cli_main("compare", run_dir, twin, "--episodes", 30)
+    assert code == 0, err
+    assert "the same 30 fresh scenes" in out and "│ success " in out and "tied 30" in out
+
+
+def test_compare_refuses_with_one_line(run_dir, tmp_path, cli_main):
+    import shutil
+
+    other = tmp_path / "denser"
+    shutil.copytree(run_dir, other)
+    cfg = json.loads((other / "config.json").read_text())
+    cfg["env_params"] = {**cfg["env_params"], "density": 0.3}
+    (other / "config.json").write_text(json.dumps(cfg))
+    before = {p: p.read_bytes() for p in sorted(other.rglob("*")) if p.is_file()}
+    for args, needle in [
+        ([run_dir], "name two run folders to compare, got 1"),
+        ([run_dir, run_dir, run_dir], "got 3"),
+        ([run_dir, run_dir, "--controller", "astar"], "name one run folder with --controller"),
+        ([run_dir, run_dir, "--episodes", 0], "--episodes must be >= 1"),
+        ([run_dir, other], "trained on different envs"),
+        ([run_dir, "--controller", "nonsense"], "nonsense"),
+        ([run_dir, tmp_path / "nothing"], "is not a rovernav run"),
+    ]:
+        code, out, err = cli_main("compare", *args)
+        assert code == 2 and out == "", args
+        assert err.startswith("rovernav: error: ") and err.count("\n") == 1, err
+        assert needle in err, (args, err)
+    assert before == {p: p.read_bytes() for p in sorted(other.rglob("*")) if p.is_file()}
 
 
 def test_seed_cis_by_hand():

@@ -1,4 +1,4 @@
-"""The ``rovernav`` command line: list, train, eval, render, reproduce.
+"""The ``rovernav`` command line: list, train, eval, compare, render, plot, reproduce.
 
 Bad input ends with one line ``rovernav: error: ...`` on stderr and exit code 2.
 """
@@ -119,6 +119,22 @@ class Plot:
     """Which rate of the training episodes to plot."""
     window: int = 100
     """Training episodes per point (a rolling window, as the paper's curves)."""
+
+
+@dataclass
+class Compare:
+    """Compare two trained runs (or a run and a controller) on the same fresh scenes: the
+    difference of each metric with a 95 % CI (scenes resampled paired, seeds per side) and
+    the probability that a seed of A does better than a seed of B."""
+
+    runs: tyro.conf.Positional[Annotated[tuple[Path, ...], tyro.conf.arg(metavar="RUN_A [RUN_B]")]]
+    """Two folders written by `rovernav train` on the same env, or one with --controller."""
+    controller: Annotated[str | None, tyro.conf.arg(metavar="NAME")] = None
+    """Compare RUN_A with this controller (random, astar, ...) on RUN_A's env."""
+    episodes: int = 1000
+    """Fresh scenes (the same for both sides)."""
+    json: bool = False
+    """Print JSON instead of a table."""
 
 
 @dataclass
@@ -598,6 +614,106 @@ def cmd_plot(a: Plot) -> int:
     return 0
 
 
+def _same_params(p, q) -> bool:
+    import jax
+    import numpy as np
+
+    la, lb = jax.tree.leaves(p), jax.tree.leaves(q)
+    return len(la) == len(lb) and all(
+        np.shape(x) == np.shape(y) and np.array_equal(x, y, equal_nan=True)
+        for x, y in zip(la, lb, strict=True)
+    )
+
+
+def _side_label(rc, folder: Path, other: str | None) -> str:
+    return f"{rc.agent} ({folder.name})" if rc.agent == other else rc.agent
+
+
+def cmd_compare(a: Compare) -> int:
+    from rovernav.agents.common.driver import json_safe, load_run, policy_episodes
+    from rovernav.evaluation.compare import METRICS, REPS, compare, verdict
+
+    if a.episodes < 1:
+        raise CliError(f"--episodes must be >= 1, got {a.episodes}")
+    want = 1 if a.controller is not None else 2
+    if len(a.runs) != want:
+        raise CliError(
+            "name one run folder with --controller"
+            if a.controller is not None
+            else f"name two run folders to compare, got {len(a.runs)}"
+        )
+    # Every check before anything is played.
+    run_a, state_a, _ = load_run(a.runs[0])
+    if a.controller is not None:
+        from rovernav.controllers import make_controller
+
+        try:
+            pol = make_controller(a.controller, run_a.env, run_a.eval_params)
+        except (KeyError, ValueError) as e:  # unknown name, or an env it does not drive
+            raise CliError(e.args[0]) from None
+        names = (run_a.rc.agent, a.controller)
+        seeds_b = 1
+    else:
+        run_b, state_b, _ = load_run(a.runs[1])
+        if run_b.rc.env_id != run_a.rc.env_id or not _same_params(
+            run_a.eval_params, run_b.eval_params
+        ):
+            raise CliError(
+                f"{a.runs[0]} and {a.runs[1]} were trained on different envs "
+                f"({run_a.rc.env_id} {run_a.rc.env_params} and {run_b.rc.env_id} "
+                f"{run_b.rc.env_params}): only runs on the same scenes can be compared"
+            )
+        names = (
+            _side_label(run_a.rc, Path(a.runs[0]), run_b.rc.agent),
+            _side_label(run_b.rc, Path(a.runs[1]), run_a.rc.agent),
+        )
+        seeds_b = run_b.rc.seeds
+    res_a = run_a.eval_episodes(state_a, a.episodes)
+    if a.controller is not None:
+        res_b = policy_episodes(run_a.env, run_a.eval_params, pol, None, a.episodes)
+    else:
+        res_b = run_b.eval_episodes(state_b, a.episodes)
+    try:
+        result = compare(res_a, res_b)
+    except ValueError as e:  # not the same scenes after all
+        raise CliError(str(e)) from None
+    result["a"], result["b"] = names
+    result["env"] = run_a.rc.env_id
+    if a.json:
+        print(json.dumps(json_safe(result), allow_nan=False))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(
+        title=f"A = {names[0]} ({run_a.rc.seeds} seeds), B = {names[1]} ({seeds_b} "
+        f"{'seed' if seeds_b == 1 else 'seeds'}) on {run_a.rc.env_id}: "
+        f"the same {result['episodes']} fresh scenes"
+    )
+    for c in ["metric", "A", "B", "A - B", "95 % CI", "P(A better)", "better at 95 %"]:
+        t.add_column(c, justify="left" if c == "metric" else "right")
+    for k, m in result["metrics"].items():
+        t.add_row(
+            k.removesuffix("_rate"),
+            f"{m['a']:.3f}",
+            f"{m['b']:.3f}",
+            f"{m['difference']:+.3f}",
+            f"[{m['ci_low']:+.3f}, {m['ci_high']:+.3f}]",
+            f"{m['p_a_better']:.2f}",
+            verdict(m, METRICS[k]) or "neither",
+        )
+    console = Console()
+    console.print(t)
+    sc = result["scenes"]
+    console.print(
+        f"scenes by success over seeds: A more often {sc['a_better']}, B more often "
+        f"{sc['b_better']}, tied {sc['tied']}. CI: percentile bootstrap ({REPS:,} "
+        "replicates), the scenes resampled together (paired), each side's seeds apart; "
+        "P(A better): rliable's probability of improvement over seeds."
+    )
+    return 0
+
+
 def cmd_reproduce(a: Reproduce) -> int:
     import importlib
 
@@ -618,6 +734,7 @@ COMMANDS = {
     "list": (List, cmd_list),
     "train": (Train, cmd_train),
     "eval": (Eval, cmd_eval),
+    "compare": (Compare, cmd_compare),
     "render": (Render, cmd_render),
     "plot": (Plot, cmd_plot),
     "reproduce": (Reproduce, cmd_reproduce),
