@@ -155,6 +155,14 @@ def test_train_writes_the_run(run_dir):
     assert all(b["path_length"][0] % 10 == 0 for b in bins)
     pooled = sum(b["success_rate"] * b["episodes"] for b in bins) / n
     assert pooled == pytest.approx(s["mean"]["success_rate"])
+    # ... and episode by episode, each seed on the same scenes (the same shortest paths).
+    from rovernav.agents.common.driver import load_eval_episodes
+
+    ep = load_eval_episodes(run_dir / "eval_episodes.npz")
+    assert ep["success"].shape == (2, 50) and (ep["shortest"][0] == ep["shortest"][1]).all()
+    for p in s["per_seed"]:
+        assert ep["success"][p["seed"]].mean() == pytest.approx(p["success_rate"])
+        assert ep["timeout"][p["seed"]].mean() == pytest.approx(p["timeout_rate"])
     cfg = json.loads((run_dir / "config.json").read_text())["agent_config"]
     assert (cfg["total_steps"], cfg["hidden"], cfg["buffer_size"]) == (2000, [16], 2000)
     rows = (run_dir / "metrics.csv").read_text().splitlines()

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rovernav.agents.common.driver import EVAL_FILE, load_eval_episodes
 from rovernav.experiments.runner import Cell, run_cells
 
 TINY = {
@@ -40,13 +41,18 @@ def in_process(tmp_path_factory):
 
 
 def assert_same_cells(a_dir, b_dir, also: str):
-    """Every cell of ``b_dir`` has ``a_dir``'s per-seed summaries and curves, and ``also``."""
+    """Every cell of ``b_dir`` has ``a_dir``'s per-seed summaries, curves and evaluation
+    episodes, and ``also``."""
     for c in CELLS:
         a, ca = results(a_dir, c)
         b, cb = results(b_dir, c)
         assert a == b
         for k in ca:
             np.testing.assert_array_equal(ca[k], cb[k])
+        ea, eb = (load_eval_episodes(d / "cells" / c.name / EVAL_FILE) for d in (a_dir, b_dir))
+        assert ea is not None and sorted(ea) == sorted(eb)
+        for k in ea:
+            np.testing.assert_array_equal(ea[k], eb[k])
         assert (b_dir / "cells" / c.name / also).exists()
 
 
@@ -191,6 +197,59 @@ def test_path_length_tables_by_hand(tmp_path):
         "",
     ]
     assert gdh_dqn.path_length_tables(tmp_path, [old]) == []
+
+
+def test_difference_lines_by_hand(tmp_path):
+    import numpy as np
+
+    from rovernav.agents.common.driver import save_eval_episodes
+    from rovernav.experiments import gdh_dqn
+
+    def cell(table, env, agent, success, shortest=None):
+        c = Cell(table, env, agent, 1, TINY)
+        d = tmp_path / "cells" / c.name
+        d.mkdir(parents=True, exist_ok=True)
+        success = np.asarray(success, bool)
+        shortest = np.full(success.shape, 8.0) if shortest is None else shortest
+        save_eval_episodes(
+            d / "eval_episodes.npz",
+            {
+                "success": success,
+                "collision": np.zeros_like(success),
+                "timeout": ~success,
+                "steps": np.full(success.shape, 8),
+                "shortest": shortest,
+            },
+        )
+        return c
+
+    ten, multi = "rovernav/Mars-10x10-v0", "rovernav/Mars-10x10-MultiGoal-v0"
+    # One seed each on the same 20 scenes: HER solves all, SHAPE and DQN none. Every
+    # replicate then gives the same difference: CIs of zero width.
+    cells = [
+        cell("single-goal", ten, "dqn-her", [[1] * 20]),
+        cell("single-goal", ten, "dqn-shape", [[0] * 20]),
+        cell("single-goal", ten, "dqn", [[0] * 20]),
+        # Multi-goal: H-DQN met other scenes (another shortest path), so no pair is made;
+        # the DQN-HER cell has no file (trained before it was written).
+        cell("multi-goal", multi, "gdh-dqn", [[1] * 20]),
+        cell("multi-goal", multi, "h-dqn", [[1] * 20], np.full((1, 20), 9.0)),
+        Cell("multi-goal", multi, "dqn-her", 1, TINY),
+    ]
+    assert gdh_dqn.difference_lines(tmp_path, cells, reps=100) == [
+        "- single-goal 10x10: DQN-HER - DQN-SHAPE +100.0 points, 95 % CI [+100.0, +100.0], "
+        "P(DQN-HER seed better) 1.00: DQN-HER above",
+        "- single-goal 10x10: DQN-HER - DQN +100.0 points, 95 % CI [+100.0, +100.0], "
+        "P(DQN-HER seed better) 1.00: DQN-HER above",
+        "- single-goal 10x10: DQN-SHAPE - DQN +0.0 points, 95 % CI [+0.0, +0.0], "
+        "P(DQN-SHAPE seed better) 0.50: no difference shown",
+    ]
+    # DQN solving everything as well: SHAPE, before it in the paper's order, is below it.
+    cell("single-goal", ten, "dqn", [[1] * 20])
+    assert gdh_dqn.difference_lines(tmp_path, cells[:3], reps=100)[2] == (
+        "- single-goal 10x10: DQN-SHAPE - DQN -100.0 points, 95 % CI [-100.0, -100.0], "
+        "P(DQN-SHAPE seed better) 0.00: DQN-SHAPE **below**"
+    )
 
 
 def test_paper_claims_checked_by_hand():

@@ -356,6 +356,43 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
     return lines
 
 
+def difference_lines(out: Path, cell_list: list[Cell], reps: int | None = None) -> list[str]:
+    """Markdown: per table and scene, each pair of agents in the paper's order (better
+    first), the difference of their greedy success on the same evaluation scenes, its 95 %
+    CI (``evaluation.compare``: the scenes resampled paired, each side's seeds apart) and
+    rliable's probability of improvement over seeds, from the cells' ``eval_episodes.npz``.
+    A pair with a cell trained before that file was written is left out."""
+    from rovernav.agents.common.driver import EVAL_FILE, load_eval_episodes
+    from rovernav.evaluation.compare import REPS, compare
+
+    found: dict[tuple[str, str], dict[str, dict]] = {}
+    for c in cell_list:
+        res = load_eval_episodes(out / "cells" / c.name / EVAL_FILE)
+        if res is not None:
+            found.setdefault((c.table, size_of(c.env_id)), {})[c.agent] = res
+    lines = []
+    for (table, size), by_agent in found.items():
+        order = [a for a in ORDER[table] if a in by_agent]
+        for i, a in enumerate(order):
+            for b in order[i + 1 :]:
+                try:
+                    m = compare(by_agent[a], by_agent[b], reps or REPS)["metrics"]["success_rate"]
+                except ValueError:  # other scenes or episode counts: nothing to pair
+                    continue
+                if m["ci_low"] > 0:
+                    tail = f"{a.upper()} above"
+                elif m["ci_high"] < 0:
+                    tail = f"{a.upper()} **below**"
+                else:
+                    tail = "no difference shown"
+                lines.append(
+                    f"- {table} {size}: {a.upper()} - {b.upper()} {100 * m['difference']:+.1f} "
+                    f"points, 95 % CI [{100 * m['ci_low']:+.1f}, {100 * m['ci_high']:+.1f}], "
+                    f"P({a.upper()} seed better) {m['p_a_better']:.2f}: {tail}"
+                )
+    return lines
+
+
 def write_report(
     out: Path,
     settings: dict[str, Any],
@@ -403,6 +440,21 @@ def write_report(
     checks = ordering_lines(rows, cell_list)
     if checks:
         parts += ["## The paper's claims, checked on this run", "", *checks, ""]
+    diffs = difference_lines(out, cell_list)
+    if diffs:
+        parts += [
+            "## Greedy success, agent against agent on the same scenes",
+            "",
+            "Every agent meets the same evaluation scenes, so a difference of greedy "
+            "success is measured scene by scene: its 95 % CI resamples the scenes together "
+            "(paired) and each agent's seeds apart (percentile bootstrap); P(... better) is "
+            "the probability that a seed of the first agent beats a seed of the second "
+            "(rliable). A claim of the paper's ordering is shown only where the CI excludes "
+            "0. `rovernav compare RUN_A RUN_B` gives the same for any two runs.",
+            "",
+            *diffs,
+            "",
+        ]
     by_path = path_length_tables(out, cell_list)
     if by_path:
         parts += [

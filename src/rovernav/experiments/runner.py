@@ -41,6 +41,7 @@ RESULT_FILES = (
     "curve.npz",
     "checkpoint.npz",  # the trained policies: the position study's test runs load them
     "summary.json",
+    "eval_episodes.npz",  # the final evaluation scene by scene: the report's paired differences
     "cell_wall.json",
 )
 

@@ -641,5 +641,36 @@ def train(
     }
     if np.isfinite(np.asarray(res["shortest"], np.float64)).all():  # the Mars worlds
         summary["by_path_length"] = by_path_length(res, PATH_BIN)
-    _write_json(out / "summary.json", summary)
+    save_eval_episodes(out / EVAL_FILE, res)
+    _write_json(out / "summary.json", summary)  # last: the run is finished
     return summary
+
+
+#: The final evaluation's per-episode arrays in a run folder (``save_eval_episodes``).
+EVAL_FILE = "eval_episodes.npz"
+#: The arrays it keeps, each ``(seeds, episodes)``.
+EVAL_KEYS = ("success", "collision", "timeout", "steps", "shortest")
+
+
+def save_eval_episodes(path: Path, res: dict[str, Any]) -> None:
+    """The final greedy evaluation episode by episode (``Run.eval_episodes``: every seed on
+    the same scenes), so that a study can compare two agents scene by scene
+    (``evaluation.compare``) without playing them again. Plain arrays, no pickle."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **{k: np.asarray(res[k]) for k in EVAL_KEYS})
+    os.replace(tmp, path)
+
+
+def load_eval_episodes(path: Path) -> dict[str, np.ndarray] | None:
+    """``save_eval_episodes``'s arrays, or None where the file is missing (runs finished
+    before it was written) or is not such a file."""
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in EVAL_KEYS}
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    shapes = {v.shape for v in out.values()}
+    return out if len(shapes) == 1 and len(next(iter(shapes))) == 2 else None
