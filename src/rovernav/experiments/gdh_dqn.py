@@ -363,7 +363,7 @@ def difference_lines(out: Path, cell_list: list[Cell], reps: int | None = None) 
     rliable's probability of improvement over seeds, from the cells' ``eval_episodes.npz``.
     A pair with a cell trained before that file was written is left out."""
     from rovernav.agents.common.driver import EVAL_FILE, load_eval_episodes
-    from rovernav.evaluation.compare import REPS, compare
+    from rovernav.evaluation.compare import REPS, compare, verdict
 
     found: dict[tuple[str, str], dict[str, dict]] = {}
     for c in cell_list:
@@ -379,12 +379,10 @@ def difference_lines(out: Path, cell_list: list[Cell], reps: int | None = None) 
                     m = compare(by_agent[a], by_agent[b], reps or REPS)["metrics"]["success_rate"]
                 except ValueError:  # other scenes or episode counts: nothing to pair
                     continue
-                if m["ci_low"] > 0:
-                    tail = f"{a.upper()} above"
-                elif m["ci_high"] < 0:
-                    tail = f"{a.upper()} **below**"
-                else:
-                    tail = "no difference shown"
+                side = verdict(m, higher_is_better=True)
+                tail = {"A": f"{a.upper()} above", "B": f"{a.upper()} **below**"}.get(
+                    side, "no difference shown"
+                )
                 lines.append(
                     f"- {table} {size}: {a.upper()} - {b.upper()} {100 * m['difference']:+.1f} "
                     f"points, 95 % CI [{100 * m['ci_low']:+.1f}, {100 * m['ci_high']:+.1f}], "
