@@ -691,7 +691,7 @@ def cmd_compare(a: Compare) -> int:
         f"the same {result['episodes']} fresh scenes"
     )
     for c in ["metric", "A", "B", "A - B", "95 % CI", "P(A better)", "better at 95 %"]:
-        t.add_column(c, justify="left" if c == "metric" else "right")
+        t.add_column(c, justify="left" if c == "metric" else "right", no_wrap=c == "95 % CI")
     for k, m in result["metrics"].items():
         t.add_row(
             k.removesuffix("_rate"),
