@@ -200,8 +200,6 @@ def test_path_length_tables_by_hand(tmp_path):
 
 
 def test_difference_lines_by_hand(tmp_path):
-    import numpy as np
-
     from rovernav.agents.common.driver import save_eval_episodes
     from rovernav.experiments import gdh_dqn
 
@@ -212,7 +210,7 @@ def test_difference_lines_by_hand(tmp_path):
         success = np.asarray(success, bool)
         shortest = np.full(success.shape, 8.0) if shortest is None else shortest
         save_eval_episodes(
-            d / "eval_episodes.npz",
+            d / EVAL_FILE,
             {
                 "success": success,
                 "collision": np.zeros_like(success),
