@@ -33,11 +33,12 @@ def episode_metrics(res: dict[str, Any]) -> dict[str, np.ndarray]:
     """Per-episode values of ``METRICS`` (arrays shaped like ``res["success"]``): the rates'
     0/1 outcomes and each episode's SPL term, as ``rollout.summarize`` averages them. SPL
     is NaN everywhere when the episodes have no shortest path (the Khepera worlds)."""
+    from rovernav.evaluation.rollout import episode_spl
+
     succ = np.asarray(res["success"], bool)
-    steps = np.asarray(res["steps"], np.float64)
     shortest = np.asarray(res["shortest"], np.float64)
     if np.isfinite(shortest).all():
-        spl = np.where(succ, shortest / np.maximum(np.maximum(steps, shortest), 1e-9), 0.0)
+        spl = episode_spl(succ, res["steps"], shortest)
     else:
         spl = np.full(succ.shape, np.nan)
     return {
@@ -99,13 +100,19 @@ def scene_wins(a, b) -> dict[str, int]:
     }
 
 
-def compare(res_a: dict[str, Any], res_b: dict[str, Any], reps: int = REPS) -> dict[str, Any]:
+def compare(
+    res_a: dict[str, Any],
+    res_b: dict[str, Any],
+    reps: int = REPS,
+    metrics: tuple[str, ...] = tuple(METRICS),
+) -> dict[str, Any]:
     """The comparison of two sides' per-episode arrays (``Run.eval_episodes`` or
     ``driver.policy_episodes``; a missing seed axis is one seed) on the same scenes.
 
-    Returns per metric: each side's mean, the difference A - B with its CI, the probability
-    that A is better (higher success and SPL, lower collision and timeout); and for success
-    the scenes each side solves more often. Raises ``ValueError`` when the episode counts
+    Returns per metric of ``metrics`` (keys of ``METRICS``): each side's mean, the
+    difference A - B with its CI, the probability that A is better (higher success and
+    SPL, lower collision and timeout); and for success the scenes each side solves more
+    often. Raises ``ValueError`` when the episode counts
     differ or the two sides' scenes have different shortest paths (not the same scenes).
     """
     ma, mb = episode_metrics(res_a), episode_metrics(res_b)
@@ -124,6 +131,8 @@ def compare(res_a: dict[str, Any], res_b: dict[str, Any], reps: int = REPS) -> d
         "metrics": {},
     }
     for i, (k, higher) in enumerate(METRICS.items()):
+        if k not in metrics:
+            continue
         a, b = ma[k], mb[k]
         if not (np.isfinite(a).all() and np.isfinite(b).all()):
             continue  # SPL without a shortest path

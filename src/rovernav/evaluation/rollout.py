@@ -101,14 +101,23 @@ def _record(env, policy: Policy, max_steps, env_params, policy_params, key):
     return _episode(env, env_params, policy, policy_params, key, True, max_steps)
 
 
+def episode_spl(success, steps, shortest) -> np.ndarray:
+    """Each episode's SPL term, success * shortest / max(steps, shortest) (Anderson et al.
+    2018), as float64 arrays shaped like ``success``."""
+    succ = np.asarray(success, bool)
+    steps = np.asarray(steps, np.float64)
+    shortest = np.asarray(shortest, np.float64)
+    return np.where(succ, shortest / np.maximum(np.maximum(steps, shortest), 1e-9), 0.0)
+
+
 def summarize(res: dict[str, Any]) -> dict[str, float]:
     """Rates over episodes; ``mean_steps`` over successful episodes (steps to the goal);
-    ``spl`` = mean of success * shortest / max(steps, shortest) (Anderson et al. 2018)."""
+    ``spl`` = the mean of ``episode_spl``."""
     succ = np.asarray(res["success"], bool)
     steps = np.asarray(res["steps"], np.float64)
     shortest = np.asarray(res["shortest"], np.float64)
     n = succ.size
-    spl = np.where(succ, shortest / np.maximum(np.maximum(steps, shortest), 1e-9), 0.0)
+    spl = episode_spl(succ, steps, shortest)
     return {
         "success_rate": float(succ.mean()) if n else float("nan"),
         "collision_rate": float(np.asarray(res["collision"], bool).mean()) if n else float("nan"),

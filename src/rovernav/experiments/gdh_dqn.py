@@ -376,7 +376,8 @@ def difference_lines(out: Path, cell_list: list[Cell], reps: int | None = None) 
         for i, a in enumerate(order):
             for b in order[i + 1 :]:
                 try:
-                    m = compare(by_agent[a], by_agent[b], reps or REPS)["metrics"]["success_rate"]
+                    both = compare(by_agent[a], by_agent[b], reps or REPS, ("success_rate",))
+                    m = both["metrics"]["success_rate"]
                 except ValueError:  # other scenes or episode counts: nothing to pair
                     continue
                 side = verdict(m, higher_is_better=True)
