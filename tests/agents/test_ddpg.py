@@ -212,12 +212,34 @@ def test_ou_noise_reverts_and_restarts():
     agent = make_train(cfg, ENV, ENV.default_params)
     x = jnp.ones((4, 2))
     # No diffusion: x' = x - theta x dt.
-    np.testing.assert_allclose(agent._next_noise(x, jax.random.PRNGKey(0)), 0.95 * x, rtol=1e-6)
+    block = jnp.int32(0)
+    np.testing.assert_allclose(
+        agent._next_noise(x, jax.random.PRNGKey(0), block), 0.95 * x, rtol=1e-6
+    )
     g = make_train(
         DDPGConfig(**{**TINY, "noise": "gaussian", "noise_sigma": 0.2}), ENV, ENV.default_params
     )
-    n = np.asarray(g._next_noise(jnp.zeros((20_000, 2)), jax.random.PRNGKey(1)))
+    n = np.asarray(g._next_noise(jnp.zeros((20_000, 2)), jax.random.PRNGKey(1), block))
     assert abs(n.std() - 0.2) < 0.01 and abs(n.mean()) < 0.01
+
+
+def test_noise_scale_decays_linearly_to_noise_final():
+    # TINY: 64 steps in chunks of 32, 4 envs a block: 2 chunks of 8 blocks, 16 in all;
+    # noise_fraction 0.5: sigma falls from 0.3 to 0.1 over blocks 0-8, 0.025 a block.
+    cfg = DDPGConfig(**TINY, noise="gaussian", noise_final=0.1, noise_fraction=0.5)
+    agent = make_train(cfg, ENV, ENV.default_params)
+    want = {0: 0.3, 1: 0.275, 4: 0.2, 7: 0.125, 8: 0.1, 15: 0.1, 100: 0.1}
+    for block, sigma in want.items():
+        np.testing.assert_allclose(agent.noise_scale(jnp.int32(block)), sigma, rtol=1e-6)
+    # The draw is scaled by it: Gaussian noise at block 4 has std 0.2.
+    n = np.asarray(agent._next_noise(jnp.zeros((20_000, 2)), jax.random.PRNGKey(1), 4))
+    assert abs(n.std() - 0.2) < 0.01
+    # Without noise_final the scale is noise_sigma all run (the authors' constant noise).
+    plain = make_train(DDPGConfig(**TINY), ENV, ENV.default_params)
+    assert float(plain.noise_scale(jnp.int32(15))) == pytest.approx(0.3)
+    # The metrics' exploration column is the chunk's last block's scale (block 7).
+    ts, out = jit_once(lambda k: agent.train_chunk(agent.init(k)))(jax.random.PRNGKey(0))
+    assert float(out["epsilon"]) == pytest.approx(0.125)
 
 
 def test_random_warmup_acts_uniformly_until_learning_starts():
@@ -256,6 +278,14 @@ def test_config_is_checked_by_name():
         config_from_dict(spec.config_cls, {"tau": 0.0}, spec.base_config)
     with pytest.raises(ConfigError, match="noise"):
         config_from_dict(spec.config_cls, {"noise": "pink"}, spec.base_config)
+    with pytest.raises(ConfigError, match="noise_final"):
+        config_from_dict(spec.config_cls, {"noise_final": "-0.1"}, spec.base_config)
+    with pytest.raises(ConfigError, match="noise_fraction"):
+        config_from_dict(spec.config_cls, {"noise_fraction": "0"}, spec.base_config)
+    # "none" (or null in a JSON config) is the constant noise.
+    cfg = config_from_dict(spec.config_cls, {"noise_final": "none"}, spec.base_config)
+    assert cfg.noise_final is None
+    assert config_from_dict(spec.config_cls, {"noise_final": "0.05"}).noise_final == 0.05
     with pytest.raises(ConfigError, match="critic_action_layer"):
         config_from_dict(spec.config_cls, {"critic_action_layer": 7}, spec.base_config)
     with pytest.raises(ConfigError, match="continuous"):

@@ -457,6 +457,15 @@ def test_each_arena_is_driven_by_its_own_policy():
     n = {(c.agent, c.table): c.agent_config.get("n_step", 1) for c in pc.cells(2, False)}
     assert n[("ddpg", "obstacles")] == 4 and n[("ddpg", "free")] == 1
     assert n[("dqn-khepera", "free")] == 1 and n[("dqn-khepera", "obstacles")] == 1
+    # ... and noise that decays in the obstacle arena only, which the report's line names.
+    decay = {(c.agent, c.table): c.agent_config.get("noise_final") for c in pc.cells(2, False)}
+    assert decay == {
+        ("dqn-khepera", "free"): None,
+        ("dqn-khepera", "obstacles"): None,
+        ("ddpg", "free"): None,
+        ("ddpg", "obstacles"): 0.05,
+    }
+    assert "noise: DDPG in the obstacle arena from 0.3 to 0.05 over the first 75% of" in line
 
 
 def test_learned_per_target_compares_ddpg_and_dqn_target_by_target():

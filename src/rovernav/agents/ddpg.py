@@ -114,6 +114,27 @@ TP1-TP3 tours against 4 of 4; obstacle arena 28 of 32 against 24 of 32 and 2 of 
 against 0, but 27.12 s per target reached against 23.19 s (seed 0: 45.47 s). Mixed, so
 the study keeps both off.
 
+Decaying exploration noise (``noise_final``, ``noise_fraction``; off by default: the
+authors' noise is constant; on in the study's obstacle arena, 0.3 -> 0.05 over the first
+75 % of the run). The noise scale falls linearly, as DQN's epsilon does, so the late
+training data come from a policy close to the greedy one that is tested. Measured in the
+obstacle arena, 4 seeds (0-3), the study's other settings (``rovernav train
+rovernav/KheperaPositionContinuous-Obstacles-v0 ddpg --seeds 4 --config <FULL["ddpg"] and
+ARENA_SETTINGS of experiments/position_control.py> --episodes 100 --set ...``, then
+``rovernav eval --run DIR --json``; AMD EPYC, 2026-12-21): test targets reached of 32 and
+mean time per target reached, constant OU sigma 0.3 24 at 23.19 s; constant 0.15 21 at
+20.57 s (seed 3 never met a training target); 0.15 with ``random_warmup`` 16 at 20.74 s;
+constant 0.1 19 at 19.66 s (the misses now collisions, as DQN's); Gaussian 0.2 25 at
+21.18 s; decay to 0.1 over the whole run 25 at 21.64 s; **decay to 0.05 over 75 % 26 at
+20.66 s**; ``action_margin`` 0.5 instead of 0.25, 24 at 20.35 s; with 0.15 25 at 21.16
+s; with the decay 25 at 20.98 s. Less noise trades reach for speed; the decay keeps the
+reach and most of the speed. Four seeds tell 2 targets in 32 apart from chance only
+roughly, so the choice was checked on 10 seeds (0-9), the same machine: constant noise
+(``--seeds 10``, the rest as above) 60 of 80 at 22.23 s (seed 7 stands still for every
+target), 3 TP1-TP3 tours, greedy success on training targets 89.7 %; with the decay (the
+study's cell, ``rovernav reproduce position-control --out results/s25/pc25``) 70 of 80 at
+21.39 s (7 collisions, 3 time-outs), 4 tours, 84.1 %.
+
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
 script (Fco-Quiroga/gym-kheperaposition, ``Examples/Entrenamiento/DDPG_training.ipynb``,
@@ -242,6 +263,12 @@ class DDPGConfig(ChunkedBudget):
     """Exploration noise: Ornstein-Uhlenbeck (authors) or independent Gaussian."""
     noise_sigma: float = 0.3
     """Noise scale, as a fraction of each action half-range (authors: OU sigma 0.3)."""
+    noise_final: float | None = None
+    """Noise scale at the end of its decay: ``sigma`` falls linearly from ``noise_sigma`` to
+    this over the first ``noise_fraction`` of the run's blocks and stays there (as DQN's
+    epsilon); None keeps ``noise_sigma`` all run (authors)."""
+    noise_fraction: float = 1.0
+    """Fraction of the run over which the noise scale decays to ``noise_final``."""
     ou_theta: float = 0.15
     """OU mean-reversion rate (authors: 0.15)."""
     ou_dt: float = 1e-2
@@ -301,6 +328,11 @@ class DDPGConfig(ChunkedBudget):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+        final = self.noise_final
+        if final is not None and not (math.isfinite(final) and final >= 0):
+            raise ConfigError(f"noise_final must be None or finite and >= 0, got {final}")
+        if not (math.isfinite(self.noise_fraction) and 0 < self.noise_fraction <= 1):
+            raise ConfigError(f"noise_fraction must be in (0, 1], got {self.noise_fraction}")
         if self.inward_clip and self.action_margin == 0:
             raise ConfigError("inward_clip needs action_margin > 0 (without it nothing is clipped)")
         if self.noise not in ("ou", "gaussian"):
@@ -519,6 +551,10 @@ class DDPG:
         self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         self.learn_after_blocks = config.learn_after_blocks
+        total_blocks = config.num_chunks * config.blocks_per_chunk
+        decay_blocks = max(1, int(config.noise_fraction * total_blocks))
+        final = config.noise_sigma if config.noise_final is None else config.noise_final
+        self.sigma_schedule = optax.linear_schedule(config.noise_sigma, final, decay_blocks)
 
     # -- inputs and actions -------------------------------------------------------
     def net_input(self, obs: jax.Array) -> jax.Array:
@@ -591,18 +627,28 @@ class DDPG:
         )
 
     # -- acting -------------------------------------------------------------------
-    def _next_noise(self, noise: jax.Array, key: jax.Array) -> jax.Array:
+    def noise_scale(self, block: jax.Array) -> jax.Array | float:
+        """The noise scale ``sigma`` in block ``block``: ``noise_sigma`` throughout (a Python
+        float, so the constant noise rounds as it always has), or its linear decay to
+        ``noise_final``."""
         cfg = self.cfg
+        if cfg.noise_final is None:
+            return cfg.noise_sigma
+        return self.sigma_schedule(block).astype(jnp.float32)
+
+    def _next_noise(self, noise: jax.Array, key: jax.Array, block: jax.Array) -> jax.Array:
+        cfg = self.cfg
+        sigma = self.noise_scale(block)
         eps = jax.random.normal(key, noise.shape)
         if cfg.noise == "gaussian":
-            return cfg.noise_sigma * eps
+            return sigma * eps
         drift = cfg.ou_theta * (0.0 - noise) * cfg.ou_dt
-        return noise + drift + cfg.noise_sigma * math.sqrt(cfg.ou_dt) * eps
+        return noise + drift + sigma * math.sqrt(cfg.ou_dt) * eps
 
     def _env_step(self, ts: DDPGState):
         key, k_noise, k_env = jax.random.split(ts.key, 3)
         n = self.cfg.num_envs
-        noise = self._next_noise(ts.noise, k_noise)
+        noise = self._next_noise(ts.noise, k_noise, ts.block)
         u = jnp.clip(self.actor_u(ts.params, ts.obs) + noise, -1.0, 1.0)
         if self.cfg.random_warmup:
             k_noise, k_rand = jax.random.split(k_noise)
@@ -755,7 +801,7 @@ class DDPG:
         out = {k: v.sum() for k, v in stats.items() if k not in ("loss", "actor_loss")}
         out["loss"] = jnp.nanmean(stats["loss"])
         out["actor_loss"] = jnp.nanmean(stats["actor_loss"])
-        out["epsilon"] = jnp.float32(self.cfg.noise_sigma)
+        out["epsilon"] = jnp.float32(self.noise_scale(ts.block - 1))  # the last block's scale
         out["env_steps"] = (ts.block * self.cfg.steps_per_block).astype(jnp.int32)
         out["curve"] = curve_counts(stats)
         return ts, out

@@ -123,6 +123,13 @@ against 54.9 %), 21.31 s per target reached against 20.54 s, the difference bein
 obstructed targets it now reaches (178 degrees: 3 of 4 seeds against none). In the free
 arena n = 4 was slower (mirror-symmetric networks: 19.39 s against 19.09 s; plain: 20.67
 s against 19.78 s), so that arena keeps one-step targets.
+In the obstacle arena DDPG's exploration noise decays (``ARENA_SETTINGS``, ``noise_final
+= 0.05``, ``noise_fraction = 0.75``: OU sigma 0.3 -> 0.05 over the first 75 % of the run;
+``agents/ddpg.py`` gives the sweep): measured on 10 seeds (0-9), AMD EPYC, 2026-12-21, this
+study's other settings, test targets 70 of 80 reached at 21.39 s per target against 60 of
+80 at 22.23 s with the authors' constant noise (``results/s25/base10``), TP1-TP3 tours 4
+against 3 of 10; greedy success on the training targets 84.1 % against 89.7 %. The free
+arena keeps the constant noise (its ordering already held).
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per vector step: per 16 env
 steps for DDPG, 128 for the held DQN): the same code path in a few minutes, far too short
@@ -212,7 +219,13 @@ FULL: dict[str, dict[str, Any]] = {
 #: critic targets (``agents/ddpg.py``: n = 4 is no gain free).
 ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
     ("ddpg", "free"): {"mirror": True},
-    ("ddpg", "obstacles"): {"n_step": 4, "mirror": True, "mirror_gate": True},
+    ("ddpg", "obstacles"): {
+        "n_step": 4,
+        "mirror": True,
+        "mirror_gate": True,
+        "noise_final": 0.05,
+        "noise_fraction": 0.75,
+    },
 }
 QUICK_COMMON = {
     "total_steps": 16_000,
@@ -1186,6 +1199,13 @@ def budget_line(quick: bool) -> str:
         for c in study_cells
         if c.agent_config.get("n_step", 1) > 1
     )
+    decaying = [c for c in study_cells if c.agent_config.get("noise_final") is not None]
+    noise = ", ".join(
+        f"{label[c.agent]} in {where[c.table]} from {cfg.noise_sigma:g} to "
+        f"{cfg.noise_final:g} over the first {cfg.noise_fraction:.0%} of the run"
+        for c in decaying
+        for cfg in [dataclasses.replace(ddpg_base, **c.agent_config)]
+    )
 
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
@@ -1196,9 +1216,10 @@ def budget_line(quick: bool) -> str:
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
         f"{ddpg.get('action_margin', 0.0):g}, mirror-symmetric networks: {mirrored or 'none'}, "
-        f"n-step critic targets: {n_step or 'none'} "
+        f"n-step critic targets: {n_step or 'none'}, decaying exploration noise: "
+        f"{noise or 'none'} "
         "(the authors': 512 wide, batch 32, 800,000 steps and updates, every period, no "
-        "margin, plain networks, one-step targets; why the study differs: "
+        "margin, plain networks, one-step targets, constant noise; why the study differs: "
         "experiments/position_control.py)."
     )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import types
 import typing
 from typing import Any, TypeVar
 
@@ -58,6 +59,12 @@ def _coerce(name: str, typ: Any, value: Any) -> Any:
     if isinstance(typ, str):
         typ = eval(typ, {"tuple": tuple, "int": int, "float": float, "bool": bool, "str": str})
         origin = typing.get_origin(typ)
+    args = typing.get_args(typ)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:  # X | None
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(name, inner, value)
     try:
         if typ is bool:
             if isinstance(value, str):
