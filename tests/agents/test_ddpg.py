@@ -238,8 +238,29 @@ def test_noise_scale_decays_linearly_to_noise_final():
     plain = make_train(DDPGConfig(**TINY), ENV, ENV.default_params)
     assert float(plain.noise_scale(jnp.int32(15))) == pytest.approx(0.3)
     # The metrics' exploration column is the chunk's last block's scale (block 7).
-    ts, out = jit_once(lambda k: agent.train_chunk(agent.init(k)))(jax.random.PRNGKey(0))
+    _, out = jit_once(lambda k: agent.train_chunk(agent.init(k)))(jax.random.PRNGKey(0))
     assert float(out["epsilon"]) == pytest.approx(0.125)
+    # And training acts with it: with no gradient steps the actor stays as initialised, so
+    # each stored action minus the actor's own is that block's noise (64 envs, 8 blocks).
+    still = make_train(
+        DDPGConfig(
+            **{
+                **cfg.__dict__,
+                "num_envs": 64,
+                "chunk_steps": 512,
+                "total_steps": 1024,
+                "buffer_size": 1024,
+                "gradient_steps": 0,
+            }
+        ),
+        ENV,
+        ENV.default_params,
+    )
+    ts, _ = jit_once(lambda k: still.train_chunk(still.init(k)))(jax.random.PRNGKey(0))
+    data = jax.tree.map(np.asarray, ts.buffer.data)
+    noise = data["u"][:8] - np.asarray(still.actor_u(ts.params, data["obs"][:8]))
+    std = noise.reshape(8, -1).std(axis=1)  # blocks 0-7 of 16: 0.3 down to 0.125
+    np.testing.assert_allclose(std[[0, 7]], [0.3, 0.125], rtol=0.15)
 
 
 def test_random_warmup_acts_uniformly_until_learning_starts():
