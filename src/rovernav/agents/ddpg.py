@@ -133,7 +133,11 @@ roughly, so the choice was checked on 10 seeds (0-9), the same machine: constant
 (``--seeds 10``, the rest as above) 60 of 80 at 22.23 s (seed 7 stands still for every
 target), 3 TP1-TP3 tours, greedy success on training targets 89.7 %; with the decay (the
 study's cell, ``rovernav reproduce position-control --out results/s25/pc25``) 70 of 80 at
-21.39 s (7 collisions, 3 time-outs), 4 tours, 84.1 %.
+21.39 s (7 collisions, 3 time-outs), 4 tours, 84.1 %. Free arena, measured after that
+run (4 seeds, 0-3, mirror-symmetric networks, ``--config`` the study's free-arena settings):
+with the decay 32 of 32 at 19.09 s per target and 4 of 4 tours, against 32 of 32 at
+19.57 s for the same seeds with the constant noise in ``results/s25/pc25``; the study
+keeps the constant noise there until a full run checks it on 10 seeds.
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
