@@ -555,10 +555,12 @@ class DDPG:
         self.venv = VmapEnv(AutoReset(held), config.num_envs)
         self.capacity_t = max(2, config.buffer_size // config.num_envs)
         self.learn_after_blocks = config.learn_after_blocks
-        total_blocks = config.num_chunks * config.blocks_per_chunk
-        decay_blocks = max(1, int(config.noise_fraction * total_blocks))
-        final = config.noise_sigma if config.noise_final is None else config.noise_final
-        self.sigma_schedule = optax.linear_schedule(config.noise_sigma, final, decay_blocks)
+        if config.noise_final is not None:
+            total_blocks = config.num_chunks * config.blocks_per_chunk
+            decay_blocks = max(1, int(config.noise_fraction * total_blocks))
+            self.sigma_schedule = optax.linear_schedule(
+                config.noise_sigma, config.noise_final, decay_blocks
+            )
 
     # -- inputs and actions -------------------------------------------------------
     def net_input(self, obs: jax.Array) -> jax.Array:

@@ -129,7 +129,8 @@ In the obstacle arena DDPG's exploration noise decays (``ARENA_SETTINGS``, ``noi
 study's other settings, test targets 70 of 80 reached at 21.39 s per target against 60 of
 80 at 22.23 s with the authors' constant noise (``results/s25/base10``), TP1-TP3 tours 4
 against 3 of 10; greedy success on the training targets 84.1 % against 89.7 %. The free
-arena keeps the constant noise (its ordering already held).
+arena keeps the constant noise until a 10-seed run checks the decay there (4 seeds, measured
+after that run: ``agents/ddpg.py``).
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per vector step: per 16 env
 steps for DDPG, 128 for the held DQN): the same code path in a few minutes, far too short
@@ -1199,13 +1200,16 @@ def budget_line(quick: bool) -> str:
         for c in study_cells
         if c.agent_config.get("n_step", 1) > 1
     )
-    decaying = [c for c in study_cells if c.agent_config.get("noise_final") is not None]
-    noise = ", ".join(
-        f"{label[c.agent]} in {where[c.table]} from {cfg.noise_sigma:g} to "
-        f"{cfg.noise_final:g} over the first {cfg.noise_fraction:.0%} of the run"
-        for c in decaying
-        for cfg in [dataclasses.replace(ddpg_base, **c.agent_config)]
-    )
+    decays = []
+    for c in study_cells:
+        if c.agent_config.get("noise_final") is None:
+            continue
+        cfg = dataclasses.replace(ddpg_base, **c.agent_config)
+        decays.append(
+            f"{label[c.agent]} in {where[c.table]} from {cfg.noise_sigma:g} to "
+            f"{cfg.noise_final:g} over the first {cfg.noise_fraction:.0%} of the run"
+        )
+    noise = ", ".join(decays)
 
     return (
         f"Training budget per seed and arena: {dqn['total_steps']:,} env steps, gradient "
