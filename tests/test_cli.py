@@ -374,6 +374,14 @@ BAD = [
     (["train", ENV, "dqn", "--steps", "-5"], "--steps"),
     (["train", ENV, "dqn", "--set", "learning_rat=0.1"], "unknown config key 'learning_rat'"),
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
+    # A value of the wrong kind: the key and the type in words, not ``<class 'float'>``.
+    (["train", ENV, "dqn", "--set", "lr=fast"], "config key 'lr': cannot use 'fast' as float"),
+    (["train", ENV, "dqn", "--set", "hidden=64,wide"], "cannot use '64,wide' as tuple of int"),
+    (["train", ENV, "dqn", "--set", "double_dqn=maybe"], "'maybe' as bool"),
+    (
+        ["train", ENV, "dqn", "--set", "compute_dtype=float16"],
+        "cannot use 'float16' as one of 'float32', 'bfloat16'",
+    ),
     (["train", ENV, "dqn", "--set", "mirror=true"], "needs a mirror-symmetric env"),
     (["train", "rovernav/KheperaPositionContinuous-v0", "ddpg", "--set", "n_step=0"], "n_step"),
     (

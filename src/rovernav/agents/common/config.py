@@ -65,6 +65,7 @@ def _coerce(name: str, typ: Any, value: Any) -> Any:
             return None
         (inner,) = [a for a in args if a is not type(None)]
         return _coerce(name, inner, value)
+    raw = value  # the value as given, for the error (a tuple's string is split below)
     try:
         if typ is bool:
             if isinstance(value, str):
@@ -91,8 +92,21 @@ def _coerce(name: str, typ: Any, value: Any) -> Any:
                 raise ValueError(value)
             return value
     except (TypeError, ValueError):
-        raise ConfigError(f"config key {name!r}: cannot use {value!r} as {typ}") from None
+        raise ConfigError(f"config key {name!r}: cannot use {raw!r} as {_type_name(typ)}") from None
     return value
+
+
+def _type_name(typ: Any) -> str:
+    """How a config key's type reads in an error: ``float``, ``tuple of int``, ``one of 'dqn',
+    'shape', 'her'`` (not ``<class 'float'>`` or ``typing.Literal[...]``)."""
+    origin, args = typing.get_origin(typ), typing.get_args(typ)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(map(repr, args))
+    if origin is tuple:
+        return f"tuple of {_type_name(args[0])}" if args else "tuple"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join("none" if a is type(None) else _type_name(a) for a in args)
+    return getattr(typ, "__name__", str(typ))
 
 
 def config_from_dict(cls: type[T], values: dict[str, Any], base: T | None = None) -> T:
