@@ -75,6 +75,8 @@ def _coerce(name: str, typ: Any, value: Any) -> Any:
                 return low in ("true", "1", "yes")
             return bool(value)
         if typ is int:
+            if isinstance(value, str) and not value.strip().lstrip("+-").isdigit():
+                value = float(value)  # "1e6" or "2.0e5" steps: a whole number written so
             if isinstance(value, float) and not value.is_integer():
                 raise ValueError(value)
             return int(value)
