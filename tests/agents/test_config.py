@@ -42,5 +42,5 @@ def test_values_are_coerced_to_the_keys_types(values, expected):
 def test_a_value_of_the_wrong_kind_is_refused_by_name(values, message):
     with pytest.raises(ConfigError) as e:
         config_from_dict(DQNConfig, values)
-    assert str(e.value) == message or str(e.value).endswith(message), str(e.value)
+    assert str(e.value).endswith(message), str(e.value)
     assert "<class" not in str(e.value) and "typing." not in str(e.value)
