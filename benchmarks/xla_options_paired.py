@@ -3,10 +3,10 @@ timed in pairs in one process.
 
 jaxlib 0.10's CPU backend hands matrix products (and some reductions) to YNNPACK ("YNN
 fusions"); the compiler option ``xla_cpu_experimental_ynn_fusion_type`` set to nothing
-leaves every product to XLA's own emitter. Both programs are compiled here from the same
-traced chunk (``jax.jit(..., compiler_options=...)``, the seed axis vmapped and split over
-the CPU devices as the training driver does), then run alternately ``--reps`` times on the
-same train state; the figure is the median of the per-pair ratios of run times
+leaves every product to XLA's own emitter. Both programs are compiled here from one
+lowering of the training driver's chunk (``Run.chunk``: the seed axis vmapped and split over
+the CPU devices; ``Lowered.compile(compiler_options)``), then run alternately ``--reps``
+times on the same train state; the figure is the median of the per-pair ratios of run times
 (default / without, so > 1 means the option is faster), with the smallest and largest. It
 also says whether the two programs give the same bits (they do not: the products sum in
 another order).
@@ -25,9 +25,9 @@ import time
 
 import jax
 import numpy as np
-from jax.sharding import PartitionSpec
 
-from rovernav.agents.common.driver import Run, RunConfig, seed_mesh
+from rovernav.agents.common.config import ConfigError, parse_overrides
+from rovernav.agents.common.driver import Run, RunConfig
 
 OPTIONS = {
     "default": None,
@@ -44,19 +44,17 @@ def main():
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     cfg = {"chunk_steps": 8192, "total_steps": 200_000}
-    cfg.update(kv.split("=", 1) for kv in args.set)
+    try:
+        cfg.update(parse_overrides(args.set))
+    except ConfigError as e:
+        ap.error(str(e))
     run = Run(RunConfig(env_id=args.env_id, agent=args.agent, seeds=args.seeds, agent_config=cfg))
     run.prepare()
     state = run.init(run.seed_keys())
-
-    vfn = jax.vmap(run.agent.train_chunk)
-    mesh = seed_mesh(args.seeds, None)
-    if mesh is not None:
-        spec = PartitionSpec("seeds")
-        vfn = jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
-    compiled = {
-        n: jax.jit(vfn, compiler_options=o).lower(state).compile() for n, o in OPTIONS.items()
-    }
+    # The driver's own jitted chunk (seeds vmapped and split over the devices), lowered once
+    # and compiled with each option set.
+    lowered = run.chunk.lower(state)
+    compiled = {n: lowered.compile(o) for n, o in OPTIONS.items()}
     state, _ = compiled["default"](state)  # past learning_starts
     jax.block_until_ready(state)
     outs = {n: c(state)[0].params for n, c in compiled.items()}

@@ -1,5 +1,6 @@
 """DDPG: the actor's action mapping, soft targets, config checks, learning, exact resume."""
 
+import dataclasses
 import math
 
 import jax
@@ -243,15 +244,8 @@ def test_noise_scale_decays_linearly_to_noise_final():
     # And training acts with it: with no gradient steps the actor stays as initialised, so
     # each stored action minus the actor's own is that block's noise (64 envs, 8 blocks).
     still = make_train(
-        DDPGConfig(
-            **{
-                **cfg.__dict__,
-                "num_envs": 64,
-                "chunk_steps": 512,
-                "total_steps": 1024,
-                "buffer_size": 1024,
-                "gradient_steps": 0,
-            }
+        dataclasses.replace(
+            cfg, num_envs=64, chunk_steps=512, total_steps=1024, buffer_size=1024, gradient_steps=0
         ),
         ENV,
         ENV.default_params,
