@@ -18,7 +18,14 @@ os.environ.setdefault(
     str(Path(__file__).resolve().parent.parent / ".jax_cache"),
 )
 # No size cap: JAX's capped (LRU) cache warns on entries an uncapped run wrote, and a whole
-# suite writes ~20 MiB; `make clean` empties it.
+# suite writes ~40 MiB; `make clean` empties it.
+# Every program, not only those that took over JAX's default 1 s to compile: the suite's
+# processes (two workers, the CLI tests' subprocesses, Ray's workers) compile the same small
+# programs (the op-by-op primitives of eager code, evaluation and rollout programs) again
+# and again. Measured with cold caches on a 2-core AMD EPYC, one run each way, the same tree:
+# pytest 858 s against 1,053 s, the tests' summed time 1,666 s against 2,052 s (every large
+# test file faster); the cache then holds ~2,400 programs, 42 MiB.
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # Two CPU devices whatever the machine, so that every test that trains several seeds goes
 # through the driver's seed sharding (rovernav._devices) as a user's run on two cores does.
 os.environ.setdefault("ROVERNAV_CPU_DEVICES", "2")

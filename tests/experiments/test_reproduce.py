@@ -329,14 +329,18 @@ def test_study_compilation_cache_is_used_and_closed_after(tmp_path):
     jax.jit(lambda v: v + 1)(x)  # the suite's own cache is open (conftest), as a user's is
     try:
         jax.config.update("jax_compilation_cache_dir", None)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        # JAX's default: only programs that took 1 s to compile are kept. The study's cache
+        # keeps every one (this tiny program too), and the default is back after it.
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
         with _shared_compilation_cache():
             tmp = jax.config.jax_compilation_cache_dir
             assert tmp
+            assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.0
             jax.jit(lambda v: jnp.sin(v) * 3.25 + 0.5)(x).block_until_ready()
             assert any(p.name.endswith("-cache") for p in Path(tmp).iterdir())
         assert jax.config.jax_compilation_cache_dir is None
+        assert jax.config.jax_persistent_cache_min_compile_time_secs == 1.0
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             jax.jit(lambda v: jnp.cos(v) * 1.75 - 0.25)(x).block_until_ready()

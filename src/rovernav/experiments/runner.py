@@ -158,6 +158,10 @@ def check_ray_address(address: str) -> None:
         _probe_gcs(address, f"{host}:{port}")
 
 
+#: JAX's config key: programs that took less than this many seconds to compile are not
+#: written to the persistent compilation cache (default 1).
+MIN_COMPILE_TIME = "jax_persistent_cache_min_compile_time_secs"
+
 #: A gRPC method of Ray's GCS (the head node's control service) that ``ray.init`` itself
 #: calls first; any answer from that service, even "unauthenticated", means a Ray head.
 GCS_PROBE = "/ray.rpc.NodeInfoGcsService/GetClusterId"
@@ -279,10 +283,11 @@ def run_cells(
     return walls
 
 
-def _worker_init(cache_dir: str | None) -> None:
+def _worker_init(cache_dir: str | None, min_compile_s: float) -> None:
     """A worker process shares the study's compilation cache (``_shared_compilation_cache``)."""
     if cache_dir:
         jax.config.update("jax_compilation_cache_dir", cache_dir)
+        jax.config.update(MIN_COMPILE_TIME, min_compile_s)
 
 
 def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
@@ -295,8 +300,9 @@ def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
     import multiprocessing as mp
 
     cache = jax.config.jax_compilation_cache_dir
+    min_s = getattr(jax.config, MIN_COMPILE_TIME)
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache,)) as pool:
+    with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache, min_s)) as pool:
         futures = {pool.submit(_train_cell_in_place, asdict(c), str(out)): c for c in todo}
         log(f"  {len(todo)} cells, {jobs} at a time in worker processes")
         for n, f in enumerate(cf.as_completed(futures), 1):
@@ -365,19 +371,26 @@ def _shared_compilation_cache():
     says later: without ``reset_cache`` on the way out, every compile after the study's
     cells (the test runs, another study in the same process) warned that it could not write
     into the deleted folder, and on the way in a cache already checked (and found off)
-    would not be opened at all."""
+    would not be opened at all.
+
+    The temporary cache keeps every program, not only those over JAX's default 1 s of
+    compiling: the cells' small programs (evaluation, the test runs' rollouts, eager code's
+    primitives) are the same too, and loading one costs milliseconds."""
     from jax.experimental.compilation_cache import compilation_cache
 
     if jax.config.jax_compilation_cache_dir:
         yield
         return
+    min_s = getattr(jax.config, MIN_COMPILE_TIME)
     with tempfile.TemporaryDirectory(prefix="rovernav-xla-") as tmp:
         jax.config.update("jax_compilation_cache_dir", tmp)
+        jax.config.update(MIN_COMPILE_TIME, 0.0)
         compilation_cache.reset_cache()
         try:
             yield
         finally:
             jax.config.update("jax_compilation_cache_dir", None)
+            jax.config.update(MIN_COMPILE_TIME, min_s)
             compilation_cache.reset_cache()
 
 
