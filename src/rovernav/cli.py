@@ -823,11 +823,13 @@ def _silence_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from rovernav._compile import use_compilation_cache
     from rovernav.agents.common.driver import UserError
 
     argv = sys.argv[1:] if argv is None else argv
     try:
         args = _parse(_merge_repeated(_ray_flag(argv)))
+        use_compilation_cache()
         for cls, fn in COMMANDS.values():
             if isinstance(args, cls):
                 return fn(args)

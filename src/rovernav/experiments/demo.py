@@ -13,6 +13,7 @@ from pathlib import Path
 
 import jax
 
+from rovernav._compile import use_compilation_cache
 from rovernav.agents.common.driver import RunConfig, UserError, evaluate_policy, load_run, train
 from rovernav.cli import _ci_line, _print_table, episode_frames
 from rovernav.controllers import make_controller
@@ -26,6 +27,7 @@ OUT = Path("demo_out")
 def main() -> int:
     run_dir = OUT / "dqn-her-10x10"
     rc = RunConfig(env_id=ENV, agent="dqn-her", seeds=4, eval_episodes=1000)
+    use_compilation_cache()  # as a `rovernav` command does: a second `make demo` reuses it
     try:
         if (run_dir / "summary.json").exists():
             print(f"reusing the finished run in {run_dir}")
