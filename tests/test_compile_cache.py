@@ -56,7 +56,8 @@ def test_turned_off(no_cache, tmp_path, value):
 
 
 def test_a_folder_of_ones_own_and_one_that_cannot_be_made(no_cache, tmp_path):
-    no_cache.setenv(CACHE_ENV, str(tmp_path / "mine"))
+    no_cache.chdir(tmp_path)
+    no_cache.setenv(CACHE_ENV, "mine")  # relative: made absolute, as JAX needs it later
     assert use_compilation_cache() == str(tmp_path / "mine")
     jax.config.update("jax_compilation_cache_dir", None)
     blocker = tmp_path / "a-file"

@@ -111,7 +111,7 @@ def use_compilation_cache() -> str | None:
     choice = os.environ.get(CACHE_ENV)
     if choice is not None and choice.strip().lower() in ("", "0", "off", "false", "no"):
         return None
-    folder = Path(choice).expanduser() if choice else default_cache_dir()
+    folder = (Path(choice).expanduser() if choice else default_cache_dir()).absolute()
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-")
