@@ -23,6 +23,10 @@ DDPG's ``init`` and greedy evaluation; the CLI's tiny DQN-HER, GDH-DQN and DDPG 
 A* evaluation and a tiny position-control study gave equal checkpoints, summaries and
 results rows at both levels. Other backends (GPU) keep their defaults: ``once_options``
 is None there.
+
+``use_compilation_cache`` turns on JAX's persistent compilation cache for the ``rovernav``
+commands and ``make demo``, so that a program compiled by one command is loaded by the
+next (``tests/test_compile_cache.py``).
 """
 
 from __future__ import annotations
