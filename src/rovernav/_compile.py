@@ -107,8 +107,9 @@ def use_compilation_cache() -> str | None:
     ``ROVERNAV_XLA_CACHE`` picks the folder; ``off`` (or ``0``, or empty) turns it off.
     A cache the user set for JAX (``JAX_COMPILATION_CACHE_DIR``) is left as it is. A folder
     that cannot be made or written leaves the cache off, silently: it is a speed-up, not
-    something a command needs. The environment variable is set too, so that the worker
-    processes a study starts (``--jobs``, ``--ray local``) share the cache.
+    something a command needs. A study's ``--jobs`` workers take the settings over from
+    this process (``runner._worker_init``); JAX's environment variables are set as well
+    for the processes that only inherit the environment (``--ray local``'s workers).
     """
     if jax.config.jax_compilation_cache_dir:
         return jax.config.jax_compilation_cache_dir

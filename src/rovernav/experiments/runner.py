@@ -158,10 +158,6 @@ def check_ray_address(address: str) -> None:
         _probe_gcs(address, f"{host}:{port}")
 
 
-#: JAX's config key: programs that took less than this many seconds to compile are not
-#: written to the persistent compilation cache (default 1).
-MIN_COMPILE_TIME = "jax_persistent_cache_min_compile_time_secs"
-
 #: A gRPC method of Ray's GCS (the head node's control service) that ``ray.init`` itself
 #: calls first; any answer from that service, even "unauthenticated", means a Ray head.
 GCS_PROBE = "/ray.rpc.NodeInfoGcsService/GetClusterId"
@@ -283,11 +279,20 @@ def run_cells(
     return walls
 
 
-def _worker_init(cache_dir: str | None, min_compile_s: float) -> None:
-    """A worker process shares the study's compilation cache (``_shared_compilation_cache``)."""
-    if cache_dir:
-        jax.config.update("jax_compilation_cache_dir", cache_dir)
-        jax.config.update(MIN_COMPILE_TIME, min_compile_s)
+#: JAX's config key: programs that took less than this many seconds to compile are not
+#: written to the persistent compilation cache (default 1).
+MIN_COMPILE_TIME = "jax_persistent_cache_min_compile_time_secs"
+#: What a worker process takes over of this process's compilation cache: the folder, the
+#: least compile time kept, the size cap.
+CACHE_SETTINGS = ("jax_compilation_cache_dir", MIN_COMPILE_TIME, "jax_compilation_cache_max_size")
+
+
+def _worker_init(settings: dict[str, Any]) -> None:
+    """A worker process shares this process's compilation cache (the study's temporary one,
+    ``_shared_compilation_cache``, or the command's, ``_compile.use_compilation_cache``)."""
+    if settings["jax_compilation_cache_dir"]:
+        for key, value in settings.items():
+            jax.config.update(key, value)
 
 
 def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
@@ -299,10 +304,9 @@ def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    cache = jax.config.jax_compilation_cache_dir
-    min_s = getattr(jax.config, MIN_COMPILE_TIME)
+    cache = {key: getattr(jax.config, key) for key in CACHE_SETTINGS}
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache, min_s)) as pool:
+    with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache,)) as pool:
         futures = {pool.submit(_train_cell_in_place, asdict(c), str(out)): c for c in todo}
         log(f"  {len(todo)} cells, {jobs} at a time in worker processes")
         for n, f in enumerate(cf.as_completed(futures), 1):
