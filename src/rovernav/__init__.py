@@ -1,6 +1,7 @@
 """rovernav: JAX-first deep RL for mobile-robot navigation.
 
-Importing the package registers every world with Gymnasium under ``rovernav/``.
+Importing the package registers every world with Gymnasium under ``rovernav/``. It does not
+import JAX (the registry's entry points do, when an env is made).
 """
 
 __version__ = "0.1.0"
@@ -11,4 +12,6 @@ from rovernav._devices import configure_cpu_devices as _configure_cpu_devices
 # seeds over them (see ``_devices.py``).
 _configure_cpu_devices()
 
-from rovernav.envs import gym as _gym  # noqa: E402,F401  (registers the Gymnasium ids)
+from rovernav.envs.registry import register_all as _register_all  # noqa: E402
+
+_register_all()

@@ -186,7 +186,7 @@ def _env_overrides(density, env_set=()):
 def cmd_list(a: List) -> int:
     from rovernav.agents import AGENTS
     from rovernav.controllers import CONTROLLERS
-    from rovernav.envs.gym import ENV_SPECS
+    from rovernav.envs.registry import ENV_SPECS
 
     if a.json:
         print(
@@ -823,12 +823,15 @@ def _silence_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rovernav._compile import use_compilation_cache
-    from rovernav.agents.common.driver import UserError
+    from rovernav.errors import UserError
 
     argv = sys.argv[1:] if argv is None else argv
     try:
         args = _parse(_merge_repeated(_ray_flag(argv)))
+        # JAX comes in here, after the arguments parsed: --help and usage errors go without
+        # it (envs/registry.py).
+        from rovernav._compile import use_compilation_cache
+
         use_compilation_cache()
         for cls, fn in COMMANDS.values():
             if isinstance(args, cls):

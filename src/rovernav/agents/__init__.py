@@ -1,11 +1,12 @@
 """Learning agents, one file per algorithm family; shared pieces in ``common``.
 
 ``AGENTS`` maps each name the CLI accepts to its config class, starting config and
-``make_train``.
+``make_train`` (built on first use).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -92,15 +93,21 @@ def _khepera_specs() -> dict[str, AgentSpec]:
     return {"dqn-khepera": AgentSpec("dqn-khepera", dqn.DQNConfig, cfg, dqn.make_train, desc)}
 
 
-AGENTS: dict[str, AgentSpec] = {
-    **_dqn_specs(),
-    **_hdqn_specs(),
-    **_ddpg_specs(),
-    **_khepera_specs(),
-}
+@functools.cache
+def _agents() -> dict[str, AgentSpec]:
+    return {**_dqn_specs(), **_hdqn_specs(), **_ddpg_specs(), **_khepera_specs()}
+
+
+def __getattr__(name: str):
+    # ``AGENTS`` is built on first use: it imports the agents' modules, and with them JAX,
+    # which the command line's parsing and ``agents.common.config`` do not need.
+    if name == "AGENTS":
+        return _agents()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def get_agent(name: str) -> AgentSpec:
-    if name not in AGENTS:
-        raise KeyError(f"unknown agent {name!r} (known: {', '.join(AGENTS)})")
-    return AGENTS[name]
+    agents = _agents()
+    if name not in agents:
+        raise KeyError(f"unknown agent {name!r} (known: {', '.join(agents)})")
+    return agents[name]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import functools
 import inspect
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -19,9 +18,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rovernav.envs.core import Env, to_gym_space
+from rovernav.envs.registry import ENV_SPECS, make_env, register_all
 from rovernav.envs.wrappers import AutoReset, VmapEnv
-
-NAMESPACE = "rovernav"
 
 
 def _np(tree):
@@ -288,77 +286,6 @@ class GymVectorEnv(VectorEnv):
         )
 
 
-@dataclass(frozen=True)
-class EnvSpec:
-    """One registered world: its id, factory and a one-line description."""
-
-    id: str
-    factory: Any
-    kwargs: dict
-    description: str
-
-    def make(self, **overrides):
-        return self.factory(**{**self.kwargs, **overrides})
-
-
-def _mars(**kw):
-    from rovernav.envs.mars import MarsEnv
-
-    return MarsEnv(**kw)
-
-
-def _mars_multi(**kw):
-    from rovernav.envs.mars.multigoal import MarsMultiEnv
-
-    return MarsMultiEnv(**kw)
-
-
-ENV_SPECS: dict[str, EnvSpec] = {}
-for _h, _w in [(10, 10), (20, 20), (20, 30)]:
-    _id = f"{NAMESPACE}/Mars-{_h}x{_w}-v0"
-    ENV_SPECS[_id] = EnvSpec(
-        _id,
-        _mars,
-        {"height": _h, "width": _w},
-        f"Mars grid {_h}x{_w}, single goal, dense irregular obstacles (Zhou et al. 2024)",
-    )
-    _id = f"{NAMESPACE}/Mars-{_h}x{_w}-MultiGoal-v0"
-    ENV_SPECS[_id] = EnvSpec(
-        _id,
-        _mars_multi,
-        {"height": _h, "width": _w, "n_goals": 3},
-        f"Mars grid {_h}x{_w}, 3 goals to visit in any order (Zhou et al. 2024)",
-    )
-
-
-def _position(**kw):
-    from rovernav.envs.position import PositionEnv
-
-    return PositionEnv(**kw)
-
-
-# Khepera IV position control (Quiroga et al. 2022). Three targets TP1-TP3 in order:
-# gym.make(id, n_targets=3) on any of these ids.
-for _kind, _cont in [("", False), ("Continuous", True)]:
-    for _suffix, _obst in [("", False), ("-Obstacles", True)]:
-        _id = f"{NAMESPACE}/KheperaPosition{_kind}{_suffix}-v0"
-        ENV_SPECS[_id] = EnvSpec(
-            _id,
-            _position,
-            {"continuous": _cont, "obstacles": _obst},
-            f"Khepera IV position control, {'continuous (v, w)' if _cont else '3 discrete'} "
-            f"actions, {'obstacles' if _obst else 'no obstacles'} (Quiroga et al. 2022)",
-        )
-
-
-def make_env(env_id: str, **overrides) -> Env:
-    """The functional env for a registered id (``overrides`` go to the constructor)."""
-    if env_id not in ENV_SPECS:
-        known = ", ".join(ENV_SPECS)
-        raise KeyError(f"unknown env id {env_id!r} (known: {known})")
-    return ENV_SPECS[env_id].make(**overrides)
-
-
 @functools.cache
 def _constructor_args(spec_id: str) -> frozenset[str]:
     """The keywords the functional env's constructor takes (static: shapes, options)."""
@@ -410,21 +337,6 @@ def _gym_vector_entry(
 ):
     env, params = _env_and_params(spec_id, params, kw)
     return GymVectorEnv(env, num_envs=num_envs, params=params, render_mode=render_mode)
-
-
-def register_all() -> None:
-    """Register every id with Gymnasium (idempotent)."""
-    for spec_id in ENV_SPECS:
-        if spec_id in gym.registry:
-            continue
-        gym.register(
-            id=spec_id,
-            # Strings, not the functions: a spec with callables cannot go to JSON.
-            entry_point=f"{__name__}:_gym_entry",
-            kwargs={"spec_id": spec_id},
-            vector_entry_point=f"{__name__}:_gym_vector_entry",
-            disable_env_checker=True,
-        )
 
 
 register_all()

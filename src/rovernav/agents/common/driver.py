@@ -30,6 +30,7 @@ from rovernav.agents import get_agent
 from rovernav.agents.common import checkpoint
 from rovernav.agents.common.config import ConfigError, config_from_dict, config_to_json
 from rovernav.envs.gym import make_env
+from rovernav.errors import UserError
 from rovernav.evaluation.rollout import METRIC_KEYS, by_path_length, rollout, summarize
 
 #: Key of the scenes every evaluation uses: all agents and controllers meet the same ones.
@@ -57,10 +58,6 @@ METRICS_FIELDS = [
 
 #: Scene banks already generated in this process (see ``Run._bank``).
 _BANKS: dict[tuple, object] = {}
-
-
-class UserError(Exception):
-    """Bad input from a user: the CLI prints the message on one line and exits 2."""
 
 
 @dataclass

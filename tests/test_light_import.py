@@ -1,0 +1,78 @@
+"""``import rovernav``, ``rovernav --help`` and usage errors need no JAX, and the CPU devices
+are still asked for before JAX starts (``rovernav._devices``)."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from rovernav import _devices
+
+
+def _python(code: str, **env) -> subprocess.CompletedProcess:
+    base = {k: v for k, v in os.environ.items() if k != _devices.JAX_VARIABLE}
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        env={**base, **env},
+        timeout=120,
+    )
+
+
+def test_import_help_and_usage_errors_load_no_jax_and_devices_follow():
+    r = _python(
+        """
+        import contextlib, io, sys
+        import gymnasium as gym
+        import rovernav
+        from rovernav.cli import main
+
+        assert "rovernav/Mars-10x10-v0" in gym.registry
+        out = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(out):
+                main(["train", "--help"])
+        except SystemExit as e:
+            assert e.code in (0, None), e.code
+        assert "--resume" in out.getvalue()
+        with contextlib.redirect_stderr(io.StringIO()) as err:
+            assert main(["train"]) == 2  # no ENV, no AGENT
+        assert err.getvalue().startswith("rovernav: error:"), err.getvalue()
+        print(sorted(m for m in sys.modules if m.split(".")[0] in ("jax", "jaxlib")))
+        # JAX, imported now, makes the devices asked for; an id still makes its env.
+        import jax
+        print(jax.device_count())
+        env = gym.make("rovernav/Mars-10x10-v0")
+        obs, _ = env.reset(seed=3)
+        print(sorted(obs))
+        """,
+        ROVERNAV_CPU_DEVICES="3",
+        JAX_PLATFORMS="cpu",
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["[]", "3", "['achieved_goal', 'desired_goal', 'observation']"]
+
+
+@pytest.mark.parametrize(
+    ("ours", "jaxs", "expected"),
+    [
+        ("3", None, "3"),  # ours, before JAX is imported: JAX's variable
+        (None, "5", "5"),  # a count the user (or the parent process) gave JAX stays
+        ("1", "5", "1"),  # ROVERNAV_CPU_DEVICES, where given, decides
+        (None, None, str(_devices.usable_cpus())),
+    ],
+)
+def test_devices_go_to_jaxs_variable_before_jax_is_imported(monkeypatch, ours, jaxs, expected):
+    # As in a process that has not imported JAX (it returns before any import of it).
+    monkeypatch.delitem(sys.modules, "jax", raising=False)
+    for name, value in (("ROVERNAV_CPU_DEVICES", ours), (_devices.JAX_VARIABLE, jaxs)):
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+    _devices.configure_cpu_devices()
+    assert os.environ[_devices.JAX_VARIABLE] == expected
+    assert "jax" not in sys.modules
