@@ -1,5 +1,5 @@
-"""``import rovernav``, ``rovernav --help`` and usage errors need no JAX, and the CPU devices
-are still asked for before JAX starts (``rovernav._devices``)."""
+"""``import rovernav``, ``rovernav --help``, ``rovernav list`` and usage errors need no JAX,
+and the CPU devices are still asked for before JAX starts (``rovernav._devices``)."""
 
 import os
 import subprocess
@@ -22,7 +22,7 @@ def _python(code: str, **env) -> subprocess.CompletedProcess:
     )
 
 
-def test_import_help_and_usage_errors_load_no_jax_and_devices_follow():
+def test_import_help_list_and_usage_errors_load_no_jax_and_devices_follow():
     r = _python(
         """
         import contextlib, io, sys
@@ -41,13 +41,26 @@ def test_import_help_and_usage_errors_load_no_jax_and_devices_follow():
         with contextlib.redirect_stderr(io.StringIO()) as err:
             assert main(["train"]) == 2  # no ENV, no AGENT
         assert err.getvalue().startswith("rovernav: error:"), err.getvalue()
+        with contextlib.redirect_stdout(io.StringIO()) as listed:
+            assert main(["list", "--json"]) == 0
         print(sorted(m for m in sys.modules if m.split(".")[0] in ("jax", "jaxlib")))
+        # What `list` named without JAX is what the registries hold once built.
+        import json
+        from rovernav.agents import AGENTS
+        from rovernav.controllers import CONTROLLERS, make_controller
+        listed = json.loads(listed.getvalue())
+        assert listed["agents"] == list(AGENTS), listed["agents"]
+        assert listed["controllers"] == list(CONTROLLERS)
+        assert listed["envs"] == [k for k in gym.registry if k.startswith("rovernav/")]
         # JAX, imported now, makes the devices asked for; an id still makes its env.
         import jax
         print(jax.device_count())
         env = gym.make("rovernav/Mars-10x10-v0")
         obs, _ = env.reset(seed=3)
         print(sorted(obs))
+        from rovernav.controllers import astar_policy
+        made = make_controller("astar", env.unwrapped.env, env.unwrapped.params)
+        assert type(made) is type(astar_policy(env.unwrapped.env, env.unwrapped.params))
         """,
         ROVERNAV_CPU_DEVICES="3",
         JAX_PLATFORMS="cpu",
@@ -76,3 +89,17 @@ def test_devices_go_to_jaxs_variable_before_jax_is_imported(monkeypatch, ours, j
     _devices.configure_cpu_devices()
     assert os.environ[_devices.JAX_VARIABLE] == expected
     assert "jax" not in sys.modules
+
+
+def test_every_lazy_controller_name_is_its_object_after_every_module_is_imported():
+    import importlib
+    import pkgutil
+
+    import rovernav.controllers as controllers
+
+    for m in pkgutil.iter_modules(controllers.__path__):
+        importlib.import_module(f"rovernav.controllers.{m.name}")
+    for name in controllers.__all__:
+        value = getattr(controllers, name)
+        assert callable(value) or isinstance(value, dict), (name, value)
+        assert not isinstance(value, type(controllers)), (name, value)  # not a module

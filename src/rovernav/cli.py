@@ -184,7 +184,7 @@ def _env_overrides(density, env_set=()):
 
 
 def cmd_list(a: List) -> int:
-    from rovernav.agents import AGENTS
+    from rovernav.agents import DESCRIPTIONS as AGENTS
     from rovernav.controllers import CONTROLLERS
     from rovernav.envs.registry import ENV_SPECS
 
@@ -208,7 +208,7 @@ def cmd_list(a: List) -> int:
         "env ids (gymnasium.make, rovernav train ENV)": {
             k: s.description for k, s in ENV_SPECS.items()
         },
-        "agents (rovernav train ENV AGENT)": {k: s.description for k, s in AGENTS.items()},
+        "agents (rovernav train ENV AGENT)": dict(AGENTS),
         "controllers (rovernav eval --controller NAME)": dict(CONTROLLERS),
         "studies (rovernav reproduce STUDY)": {k: d for k, (_, d) in STUDIES.items()},
     }
@@ -828,11 +828,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         args = _parse(_merge_repeated(_ray_flag(argv)))
-        # JAX comes in here, after the arguments parsed: --help and usage errors go without
-        # it (envs/registry.py).
-        from rovernav._compile import use_compilation_cache
+        # JAX comes in here, after the arguments parsed: --help, usage errors and `list`
+        # go without it (envs/registry.py).
+        if not isinstance(args, List):
+            from rovernav._compile import use_compilation_cache
 
-        use_compilation_cache()
+            use_compilation_cache()
         for cls, fn in COMMANDS.values():
             if isinstance(args, cls):
                 return fn(args)

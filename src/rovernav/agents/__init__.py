@@ -20,16 +20,24 @@ class AgentSpec:
     description: str
 
 
+#: Every agent's name and one line on it, in ``AGENTS``'s order (``rovernav list`` reads
+#: them without building ``AGENTS``, whose modules import JAX).
+DESCRIPTIONS = {
+    "dqn": "DQN (target network, Huber loss, epsilon 1 -> 0)",
+    "dqn-shape": "DQN with potential-based reward shaping (Ng et al. 1999)",
+    "dqn-her": "DQN with hindsight experience replay, 'future' k = 4",
+    "h-dqn": "H-DQN: meta-controller + goal-conditioned controller (Kulkarni et al. 2016)",
+    "gdh-dqn": "GDH-DQN: goal-driven two-layer DQN with hindsight in both layers",
+    "ddpg": "DDPG: actor-critic, soft targets, OU noise (Lillicrap et al. 2016)",
+    "dqn-khepera": "DQN of Quiroga et al. 2022 (Khepera position control): 512-512-256, lr 1.5e-4",
+}
+
+
 def _dqn_specs() -> dict[str, AgentSpec]:
     from rovernav.agents import dqn
 
-    desc = {
-        "dqn": "DQN (target network, Huber loss, epsilon 1 -> 0)",
-        "dqn-shape": "DQN with potential-based reward shaping (Ng et al. 1999)",
-        "dqn-her": "DQN with hindsight experience replay, 'future' k = 4",
-    }
     return {
-        name: AgentSpec(name, dqn.DQNConfig, cfg, dqn.make_train, desc[name])
+        name: AgentSpec(name, dqn.DQNConfig, cfg, dqn.make_train, DESCRIPTIONS[name])
         for name, cfg in dqn.AGENTS.items()
     }
 
@@ -37,12 +45,8 @@ def _dqn_specs() -> dict[str, AgentSpec]:
 def _hdqn_specs() -> dict[str, AgentSpec]:
     from rovernav.agents import hdqn
 
-    desc = {
-        "h-dqn": "H-DQN: meta-controller + goal-conditioned controller (Kulkarni et al. 2016)",
-        "gdh-dqn": "GDH-DQN: goal-driven two-layer DQN with hindsight in both layers",
-    }
     return {
-        name: AgentSpec(name, hdqn.HDQNConfig, cfg, hdqn.make_train, desc[name])
+        name: AgentSpec(name, hdqn.HDQNConfig, cfg, hdqn.make_train, DESCRIPTIONS[name])
         for name, cfg in hdqn.AGENTS.items()
     }
 
@@ -50,9 +54,8 @@ def _hdqn_specs() -> dict[str, AgentSpec]:
 def _ddpg_specs() -> dict[str, AgentSpec]:
     from rovernav.agents import ddpg
 
-    desc = {"ddpg": "DDPG: actor-critic, soft targets, OU noise (Lillicrap et al. 2016)"}
     return {
-        name: AgentSpec(name, ddpg.DDPGConfig, cfg, ddpg.make_train, desc[name])
+        name: AgentSpec(name, ddpg.DDPGConfig, cfg, ddpg.make_train, DESCRIPTIONS[name])
         for name, cfg in ddpg.AGENTS.items()
     }
 
@@ -89,7 +92,7 @@ def _khepera_specs() -> dict[str, AgentSpec]:
         target_update_interval=100,
         scene_bank=0,
     )
-    desc = "DQN of Quiroga et al. 2022 (Khepera position control): 512-512-256, lr 1.5e-4"
+    desc = DESCRIPTIONS["dqn-khepera"]
     return {"dqn-khepera": AgentSpec("dqn-khepera", dqn.DQNConfig, cfg, dqn.make_train, desc)}
 
 

@@ -1,14 +1,35 @@
-"""Classical controllers and baselines, all through the common policy contract."""
+"""Classical controllers and baselines, all through the common policy contract.
 
-from rovernav.controllers.astar import astar_cost_to_go, astar_policy
-from rovernav.controllers.braitenberg import (
-    BraitenbergConfig,
-    braitenberg_policy,
-    braitenberg_twist,
-)
-from rovernav.controllers.ipc import IPCConfig, ipc_policy, ipc_twist
-from rovernav.controllers.random_policy import random_policy
-from rovernav.controllers.villela import VillelaConfig, villela_policy, villela_twist
+The controllers' modules (and with them JAX) load on first use of a name, so that
+``rovernav list`` reads ``CONTROLLERS`` without JAX.
+"""
+
+import importlib
+
+#: Each public name and the module of this package that holds it. No module may share a
+#: name with one of these: importing ``rovernav.controllers.X`` sets the package's attribute
+#: ``X`` to the module (why the random policy's module is ``uniform``).
+_LAZY = {
+    "astar_cost_to_go": "astar",
+    "astar_policy": "astar",
+    "BraitenbergConfig": "braitenberg",
+    "braitenberg_policy": "braitenberg",
+    "braitenberg_twist": "braitenberg",
+    "IPCConfig": "ipc",
+    "ipc_policy": "ipc",
+    "ipc_twist": "ipc",
+    "random_policy": "uniform",
+    "VillelaConfig": "villela",
+    "villela_policy": "villela",
+    "villela_twist": "villela",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Controller names the CLI knows, with the envs they apply to.
 CONTROLLERS = {
@@ -24,6 +45,9 @@ _POSITION = ("villela", "ipc", "villela-braitenberg", "ipc-braitenberg")
 
 
 def _position_controller(name: str, env, env_params):
+    from rovernav.controllers.braitenberg import BraitenbergConfig, braitenberg_policy
+    from rovernav.controllers.ipc import IPCConfig, ipc_policy
+    from rovernav.controllers.villela import VillelaConfig, villela_policy
     from rovernav.envs.position import PositionEnv
 
     inner = env
@@ -58,27 +82,16 @@ def make_controller(name: str, env, env_params):
     env it does not apply to.
     """
     if name == "random":
+        from rovernav.controllers.uniform import random_policy
+
         return random_policy(env, env_params)
     if name == "astar":
+        from rovernav.controllers.astar import astar_policy
+
         return astar_policy(env, env_params)
     if name in _POSITION:
         return _position_controller(name, env, env_params)
     raise KeyError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
 
 
-__all__ = [
-    "CONTROLLERS",
-    "BraitenbergConfig",
-    "IPCConfig",
-    "VillelaConfig",
-    "astar_cost_to_go",
-    "astar_policy",
-    "braitenberg_policy",
-    "braitenberg_twist",
-    "ipc_policy",
-    "ipc_twist",
-    "make_controller",
-    "random_policy",
-    "villela_policy",
-    "villela_twist",
-]
+__all__ = ["CONTROLLERS", "make_controller", *_LAZY]
