@@ -85,6 +85,25 @@ def jit_once(fun=None, **jit_kwargs):
 #: The command line's persistent compilation cache: where it lives, and its size cap.
 CACHE_ENV = "ROVERNAV_XLA_CACHE"
 CACHE_MAX_BYTES = 2 * 2**30
+#: JAX's config key: programs that took less than this many seconds to compile are not
+#: written to the persistent compilation cache (default 1).
+MIN_COMPILE_TIME = "jax_persistent_cache_min_compile_time_secs"
+#: What makes up a process's compilation-cache setting: the folder, the least compile time
+#: kept, the size cap.
+CACHE_SETTINGS = ("jax_compilation_cache_dir", MIN_COMPILE_TIME, "jax_compilation_cache_max_size")
+
+
+def cache_settings() -> dict[str, Any]:
+    """This process's compilation-cache setting (``CACHE_SETTINGS``), for another process
+    to take over with ``apply_cache_settings`` (a study's ``--jobs`` workers)."""
+    return {key: getattr(jax.config, key) for key in CACHE_SETTINGS}
+
+
+def apply_cache_settings(settings: dict[str, Any]) -> None:
+    """Take over ``cache_settings()`` of another process (nothing where it had no cache)."""
+    if settings["jax_compilation_cache_dir"]:
+        for key, value in settings.items():
+            jax.config.update(key, value)
 
 
 def default_cache_dir() -> Path:

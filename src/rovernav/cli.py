@@ -184,7 +184,7 @@ def _env_overrides(density, env_set=()):
 
 
 def cmd_list(a: List) -> int:
-    from rovernav.agents import DESCRIPTIONS as AGENTS
+    from rovernav.agents import DESCRIPTIONS
     from rovernav.controllers import CONTROLLERS
     from rovernav.envs.registry import ENV_SPECS
 
@@ -193,7 +193,7 @@ def cmd_list(a: List) -> int:
             json.dumps(
                 {
                     "envs": list(ENV_SPECS),
-                    "agents": list(AGENTS),
+                    "agents": list(DESCRIPTIONS),
                     "controllers": list(CONTROLLERS),
                     "studies": list(STUDIES),
                 }
@@ -208,7 +208,7 @@ def cmd_list(a: List) -> int:
         "env ids (gymnasium.make, rovernav train ENV)": {
             k: s.description for k, s in ENV_SPECS.items()
         },
-        "agents (rovernav train ENV AGENT)": dict(AGENTS),
+        "agents (rovernav train ENV AGENT)": DESCRIPTIONS,
         "controllers (rovernav eval --controller NAME)": dict(CONTROLLERS),
         "studies (rovernav reproduce STUDY)": {k: d for k, (_, d) in STUDIES.items()},
     }

@@ -1,4 +1,5 @@
-"""Gymnasium adapters and the registry of every rovernav id.
+"""Gymnasium adapters of every rovernav id (the ids and their registration:
+``envs/registry.py``).
 
 ``import rovernav`` registers the ids, so ``gymnasium.make("rovernav/Mars-10x10-v0")``
 works; so does ``gymnasium.make("rovernav:rovernav/Mars-10x10-v0")`` without the import.
@@ -18,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rovernav.envs.core import Env, to_gym_space
-from rovernav.envs.registry import ENV_SPECS, make_env, register_all
+from rovernav.envs.registry import ENV_SPECS, make_env
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 
@@ -337,6 +338,3 @@ def _gym_vector_entry(
 ):
     env, params = _env_and_params(spec_id, params, kw)
     return GymVectorEnv(env, num_envs=num_envs, params=params, render_mode=render_mode)
-
-
-register_all()

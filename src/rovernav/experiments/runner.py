@@ -31,6 +31,7 @@ from typing import Any
 
 import jax
 
+from rovernav._compile import MIN_COMPILE_TIME, apply_cache_settings, cache_settings
 from rovernav.agents.common.driver import RunConfig, UserError, train
 
 #: Files of a finished cell that a Ray task sends back (the checkpoint is large, 170 MB for
@@ -279,20 +280,10 @@ def run_cells(
     return walls
 
 
-#: JAX's config key: programs that took less than this many seconds to compile are not
-#: written to the persistent compilation cache (default 1).
-MIN_COMPILE_TIME = "jax_persistent_cache_min_compile_time_secs"
-#: What a worker process takes over of this process's compilation cache: the folder, the
-#: least compile time kept, the size cap.
-CACHE_SETTINGS = ("jax_compilation_cache_dir", MIN_COMPILE_TIME, "jax_compilation_cache_max_size")
-
-
 def _worker_init(settings: dict[str, Any]) -> None:
     """A worker process shares this process's compilation cache (the study's temporary one,
     ``_shared_compilation_cache``, or the command's, ``_compile.use_compilation_cache``)."""
-    if settings["jax_compilation_cache_dir"]:
-        for key, value in settings.items():
-            jax.config.update(key, value)
+    apply_cache_settings(settings)
 
 
 def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
@@ -304,7 +295,7 @@ def _run_in_workers(todo: list[Cell], out: Path, jobs: int, log, walls) -> None:
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    cache = {key: getattr(jax.config, key) for key in CACHE_SETTINGS}
+    cache = cache_settings()
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(jobs, ctx, _worker_init, (cache,)) as pool:
         futures = {pool.submit(_train_cell_in_place, asdict(c), str(out)): c for c in todo}
