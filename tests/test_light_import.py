@@ -1,5 +1,6 @@
-"""``import rovernav``, ``rovernav --help``, ``rovernav list`` and usage errors need no JAX,
-and the CPU devices are still asked for before JAX starts (``rovernav._devices``)."""
+"""``import rovernav``, ``rovernav --help``, ``rovernav list``, usage errors and unknown
+names need no JAX, and the CPU devices are still asked for before JAX starts
+(``rovernav._devices``)."""
 
 import os
 import subprocess
@@ -41,6 +42,21 @@ def test_import_help_list_and_usage_errors_load_no_jax_and_devices_follow():
         with contextlib.redirect_stderr(io.StringIO()) as err:
             assert main(["train"]) == 2  # no ENV, no AGENT
         assert err.getvalue().startswith("rovernav: error:"), err.getvalue()
+        # Unknown names and a study's bad counts are refused before JAX, each in one line.
+        for argv, said in [
+            (["train", "rovernav/Nope-v0", "dqn"], "unknown env id 'rovernav/Nope-v0' (known: "),
+            (["train", "rovernav/Mars-10x10-v0", "dqnn"], "unknown agent 'dqnn' (known: dqn, "),
+            (["eval", "--env", "rovernav/Mars-10x10-v0", "--controller", "a*"],
+             "unknown controller 'a*' (known: random, astar, "),
+            (["compare", "runs/none", "--controller", "pid"], "unknown controller 'pid'"),
+            (["reproduce", "gdh"], "unknown study 'gdh' (known: gdh-dqn, position-control)"),
+            (["reproduce", "gdh-dqn", "--seeds", "0"], "--seeds must be >= 1, got 0"),
+            (["reproduce", "gdh-dqn", "--jobs", "0"], "--jobs must be >= 1, got 0"),
+        ]:
+            with contextlib.redirect_stderr(io.StringIO()) as err:
+                assert main(argv) == 2, argv
+            lines = err.getvalue().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("rovernav: error: " + said), lines
         with contextlib.redirect_stdout(io.StringIO()) as listed:
             assert main(["list", "--json"]) == 0
         print(sorted(m for m in sys.modules if m.split(".")[0] in ("jax", "jaxlib")))

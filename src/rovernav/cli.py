@@ -714,18 +714,22 @@ def cmd_compare(a: Compare) -> int:
     return 0
 
 
-def cmd_reproduce(a: Reproduce) -> int:
-    import importlib
-
+def _check_reproduce(a: Reproduce) -> None:
     if a.study not in STUDIES:
         raise CliError(f"unknown study {a.study!r} (known: {', '.join(STUDIES)})")
     if a.seeds is not None and a.seeds < 1:
         raise CliError(f"--seeds must be >= 1, got {a.seeds}")
+    if a.jobs is not None and a.jobs < 1:
+        raise CliError(f"--jobs must be >= 1, got {a.jobs}")
+
+
+def cmd_reproduce(a: Reproduce) -> int:
+    import importlib
+
+    _check_reproduce(a)
     module = importlib.import_module(STUDIES[a.study][0])
     out = a.out or Path("results") / (a.study + ("-quick" if a.quick else ""))
     _check_writable(out, folder=True)
-    if a.jobs is not None and a.jobs < 1:
-        raise CliError(f"--jobs must be >= 1, got {a.jobs}")
     module.reproduce(out, a.seeds, a.quick, a.ray, progress=not a.quiet, jobs=a.jobs)
     return 0
 
@@ -739,6 +743,25 @@ COMMANDS = {
     "plot": (Plot, cmd_plot),
     "reproduce": (Reproduce, cmd_reproduce),
 }
+
+
+def check_names(args) -> None:
+    """Refuse an unknown env id, agent, controller or study, and a study's bad counts,
+    before JAX is imported (the registries' own messages; ``make_env``, ``get_agent`` and
+    ``make_controller`` check the same again for callers outside the command line)."""
+    from rovernav.agents import check_agent
+    from rovernav.controllers import check_controller
+    from rovernav.envs.registry import check_env_id
+
+    checks = (("env", check_env_id), ("agent", check_agent), ("controller", check_controller))
+    try:
+        for field, check in checks:
+            if getattr(args, field, None) is not None:
+                check(getattr(args, field))
+    except KeyError as e:
+        raise CliError(e.args[0]) from None
+    if isinstance(args, Reproduce):
+        _check_reproduce(args)
 
 
 def _ray_flag(argv: list[str]) -> list[str]:
@@ -828,8 +851,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         args = _parse(_merge_repeated(_ray_flag(argv)))
-        # JAX comes in here, after the arguments parsed: --help, usage errors and `list`
-        # go without it (envs/registry.py).
+        # JAX comes in here, after the arguments parsed and the names checked: --help,
+        # usage errors, unknown names and `list` go without it (envs/registry.py).
+        check_names(args)
         if not isinstance(args, List):
             from rovernav._compile import use_compilation_cache
 

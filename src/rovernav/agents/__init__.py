@@ -109,8 +109,12 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def check_agent(name: str) -> None:
+    """``KeyError`` naming the known agents where ``name`` is not one (no JAX)."""
+    if name not in DESCRIPTIONS:
+        raise KeyError(f"unknown agent {name!r} (known: {', '.join(DESCRIPTIONS)})")
+
+
 def get_agent(name: str) -> AgentSpec:
-    agents = _agents()
-    if name not in agents:
-        raise KeyError(f"unknown agent {name!r} (known: {', '.join(agents)})")
-    return agents[name]
+    check_agent(name)
+    return _agents()[name]

@@ -75,6 +75,12 @@ def _position_controller(name: str, env, env_params):
     return braitenberg_policy(base, config)
 
 
+def check_controller(name: str) -> None:
+    """``KeyError`` naming the known controllers where ``name`` is not one (no JAX)."""
+    if name not in CONTROLLERS:
+        raise KeyError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+
+
 def make_controller(name: str, env, env_params):
     """The named controller (``CONTROLLERS``) as a ``Policy`` for ``env``.
 
@@ -89,9 +95,8 @@ def make_controller(name: str, env, env_params):
         from rovernav.controllers.astar import astar_policy
 
         return astar_policy(env, env_params)
-    if name in _POSITION:
-        return _position_controller(name, env, env_params)
-    raise KeyError(f"unknown controller {name!r} (known: {', '.join(CONTROLLERS)})")
+    check_controller(name)
+    return _position_controller(name, env, env_params)
 
 
-__all__ = ["CONTROLLERS", "make_controller", *_LAZY]
+__all__ = ["CONTROLLERS", "check_controller", "make_controller", *_LAZY]

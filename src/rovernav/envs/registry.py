@@ -82,11 +82,16 @@ for _kind, _cont in [("", False), ("Continuous", True)]:
         )
 
 
-def make_env(env_id: str, **overrides) -> Env:
-    """The functional env for a registered id (``overrides`` go to the constructor)."""
+def check_env_id(env_id: str) -> None:
+    """``KeyError`` naming the known ids where ``env_id`` is not one (no JAX)."""
     if env_id not in ENV_SPECS:
         known = ", ".join(ENV_SPECS)
         raise KeyError(f"unknown env id {env_id!r} (known: {known})")
+
+
+def make_env(env_id: str, **overrides) -> Env:
+    """The functional env for a registered id (``overrides`` go to the constructor)."""
+    check_env_id(env_id)
     return ENV_SPECS[env_id].make(**overrides)
 
 
