@@ -116,6 +116,16 @@ def test_resume_accepts_options_equal_to_the_run(capsys, copy):
 
 def test_eval_run_refuses_env_options(capsys, copy):
     refused(capsys, copy, ["eval", "--run", copy, "--density", "0.4"], "go with --env")
+    # An --env other than the run's was ignored once (the run's own env was evaluated).
+    other = "rovernav/Mars-20x20-v0"
+    said = f"--env {other} is not the env of the run in {copy} ({ENV})"
+    refused(capsys, copy, ["eval", "--run", copy, "--env", other], said)
+    gif = copy.parent / "episode.gif"
+    refused(capsys, copy, ["render", "--run", copy, "--env", other, "--out", gif], said)
+    assert not gif.exists()
+    # The run's own id beside it is no contradiction.
+    code, err = run_cli(capsys, "eval", "--run", copy, "--env", ENV, "--episodes", "4")
+    assert code == 0, err
 
 
 @pytest.mark.parametrize(

@@ -365,6 +365,15 @@ def _check_source(run, controller, env) -> None:
         raise CliError("--controller needs --env")
 
 
+def _check_run_env(env: str | None, run_dir: Path, run_env: str) -> None:
+    """A --run acts on the env it was trained on; an --env beside it must be that one."""
+    if env is not None and env != run_env:
+        raise CliError(
+            f"--env {env} is not the env of the run in {run_dir} ({run_env}); a --run is "
+            "played on the env it was trained on (--env goes with --controller)"
+        )
+
+
 def _controller(env_id: str, name: str, overrides: dict):
     """(env, params, policy) for a controller on ``env_id``."""
     from rovernav.agents.common.driver import build_env
@@ -390,6 +399,7 @@ def cmd_eval(a: Eval) -> int:
         raise CliError("--density and --env-set go with --env; a --run is evaluated on its own env")
     if a.run is not None:
         run, state, _ = load_run(a.run)
+        _check_run_env(a.env, a.run, run.rc.env_id)
         _check_path_length_env(a, run.env, a.run)
         run.rc.eval_episodes = a.episodes
         res = run.eval_episodes(state)
@@ -509,6 +519,7 @@ def cmd_render(a: Render) -> int:
     _check_source(a.run, a.controller, a.env)
     if a.run is not None:
         run, state, _ = load_run(a.run)
+        _check_run_env(a.env, a.run, run.rc.env_id)
         if not 0 <= a.seed < run.rc.seeds:
             raise CliError(f"--seed must be in [0, {run.rc.seeds - 1}] for this run")
         env, params = run.env, run.eval_params
