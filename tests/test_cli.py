@@ -332,7 +332,7 @@ def test_render_tour_drives_the_papers_three_targets(tmp_path, cli_main):
     # IPC finishes the tour (the study's three-target table); a plain episode has one target.
     assert "success" in text
     n_tour = iio.imread(out, index=None).shape[0]
-    code, _, err = cli_main(*args)
+    code, _, err = cli_main(*args, "--overwrite")
     assert code == 0, err
     assert n_tour > 2 * iio.imread(out, index=None).shape[0]
     code, _, err = cli_main(
@@ -346,13 +346,15 @@ def test_render_gif(run_dir, tmp_path, cli_main):
 
     # The run is rendered as a command; the controllers through ``rovernav.cli.main`` in
     # this process (the same code after the process start, which costs seconds a case).
-    for args in (
-        ["--run", run_dir],
-        ["--env", ENV, "--controller", "astar"],
-        ["--env", "rovernav/Mars-10x10-MultiGoal-v0", "--controller", "astar"],
-        ["--env", "rovernav/KheperaPositionContinuous-v0", "--controller", "ipc"],
+    for i, args in enumerate(
+        (
+            ["--run", run_dir],
+            ["--env", ENV, "--controller", "astar"],
+            ["--env", "rovernav/Mars-10x10-MultiGoal-v0", "--controller", "astar"],
+            ["--env", "rovernav/KheperaPositionContinuous-v0", "--controller", "ipc"],
+        )
     ):
-        out = tmp_path / "ep.gif"
+        out = tmp_path / f"ep{i}.gif"  # a new file each time (an existing one is refused)
         if args[0] == "--run":
             r = rovernav("render", *args, "--out", out)
             assert r.returncode == 0, (args, r.stderr)

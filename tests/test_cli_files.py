@@ -195,8 +195,14 @@ def test_render_png_frames(capsys, tmp_path):
     assert len(names) == frames.shape[0] >= 2
     for i in (0, len(names) - 1):
         assert np.array_equal(iio.imread(folder / names[i])[..., :3], frames[i][..., :3])
-    # A folder that holds something is not written into.
+    # A folder that holds something is not written into, nor a GIF replaced unasked.
     refused(capsys, folder, [*base, "--out", folder], "not empty")
+    gif.write_bytes(b"mine")
+    code, err = run_cli(capsys, *base, "--out", gif)
+    assert code == 2 and len(err) == 1 and f"--out {gif} exists" in err[0], err
+    assert gif.read_bytes() == b"mine"
+    assert run_cli(capsys, *base, "--out", gif, "--overwrite")[0] == 0
+    assert np.array_equal(iio.imread(gif, index=None), frames)
 
 
 def test_reproduce_refuses_a_finished_cell_with_a_corrupt_summary(capsys, tmp_path):
@@ -270,11 +276,17 @@ def test_plot_curves_of_runs(capsys, tmp_path):
     code, err = run_cli(capsys, "plot", a, b, "--out", png, "--window", 3)
     assert code == 0, err
     assert iio.imread(png).ndim == 3
-    assert main(["plot", str(a), "--out", str(png), "--window", "3"]) == 0
+    # The PNG written is not replaced without --overwrite.
+    kept = png.read_bytes()
+    code, err = run_cli(capsys, "plot", a, "--out", png, "--window", 3)
+    assert code == 2 and len(err) == 1 and "exists" in err[0] and "--overwrite" in err[0], err
+    assert png.read_bytes() == kept
+    again = ["plot", str(a), "--out", str(png), "--overwrite"]
+    assert main([*again, "--window", "3"]) == 0
     assert "last success rate 0.500" in capsys.readouterr().out
-    assert main(["plot", str(a), "--out", str(png), "--window", "3", "--metric", "collision"]) == 0
+    assert main([*again, "--window", "3", "--metric", "collision"]) == 0
     assert "last collision rate 0.000" in capsys.readouterr().out
-    assert main(["plot", str(a), "--out", str(png), "--window", "6", "--metric", "timeout"]) == 0
+    assert main([*again, "--window", "6", "--metric", "timeout"]) == 0
     assert "last timeout rate 0.250" in capsys.readouterr().out
 
     png.unlink()

@@ -105,6 +105,8 @@ class Render:
     tour: bool = False
     """Khepera ids: drive the paper's TP1-TP3 tour from the centre (its test run) instead of
     an episode of the env."""
+    overwrite: bool = False
+    """Replace an existing --out GIF (without it one is refused and left as it is)."""
 
 
 @dataclass
@@ -119,6 +121,8 @@ class Plot:
     """Which rate of the training episodes to plot."""
     window: int = 100
     """Training episodes per point (a rolling window, as the paper's curves)."""
+    overwrite: bool = False
+    """Replace an existing --out PNG (without it one is refused and left as it is)."""
 
 
 @dataclass
@@ -248,15 +252,18 @@ def _agent_overrides(a: Train) -> dict:
     return values
 
 
-def _check_writable(path: Path, folder: bool) -> None:
+def _check_writable(path: Path, folder: bool, overwrite: bool = False) -> None:
     """Refuse an output path that cannot be written, before any work: a folder that is a
-    file, a file that is a folder, or a parent on the way that is a file."""
+    file, a file that is a folder, a parent on the way that is a file, or (unless
+    ``overwrite``) a file that is already there."""
     path = Path(path)
     if path.exists():
         if folder and not path.is_dir():
             raise CliError(f"--out {path} is a file, not a folder")
         if not folder and path.is_dir():
             raise CliError(f"--out {path} is a folder, not a file")
+        if not folder and not overwrite:
+            raise CliError(f"--out {path} exists; name a new file, or give --overwrite")
     parent = path.parent
     while not parent.exists():
         parent = parent.parent
@@ -513,7 +520,7 @@ def cmd_render(a: Render) -> int:
         frame_ms(a.fps)
     except ValueError as e:
         raise CliError(f"--{e}") from None
-    _check_writable(Path(a.out), folder=not as_gif)
+    _check_writable(Path(a.out), folder=not as_gif, overwrite=a.overwrite)
     if not as_gif and Path(a.out).exists() and any(Path(a.out).iterdir()):
         raise CliError(f"--out {a.out} is not empty; name a new or empty folder for the frames")
     _check_source(a.run, a.controller, a.env)
@@ -592,7 +599,7 @@ def cmd_plot(a: Plot) -> int:
         raise CliError(f"--window must be >= 1, got {a.window}")
     if not a.runs:
         raise CliError("name one or more run folders")
-    _check_writable(Path(a.out), folder=False)
+    _check_writable(Path(a.out), folder=False, overwrite=a.overwrite)
     code = {"success": SUCCESS, "collision": COLLISION, "timeout": TIMEOUT}[a.metric]
     configs = [
         read_run_config(Path(r), f"{r} is not a rovernav run (no config.json)") for r in a.runs
