@@ -41,8 +41,6 @@ CONTROLLERS = {
     "ipc-braitenberg": "IPC + Braitenberg IR avoidance (continuous Khepera position envs)",
 }
 
-_POSITION = ("villela", "ipc", "villela-braitenberg", "ipc-braitenberg")
-
 
 def _position_controller(name: str, env, env_params):
     from rovernav.controllers.braitenberg import BraitenbergConfig, braitenberg_policy
@@ -87,6 +85,7 @@ def make_controller(name: str, env, env_params):
     Raises ``KeyError`` for an unknown name and ``ValueError`` for a controller used on an
     env it does not apply to.
     """
+    check_controller(name)
     if name == "random":
         from rovernav.controllers.uniform import random_policy
 
@@ -95,8 +94,7 @@ def make_controller(name: str, env, env_params):
         from rovernav.controllers.astar import astar_policy
 
         return astar_policy(env, env_params)
-    check_controller(name)
-    return _position_controller(name, env, env_params)
+    return _position_controller(name, env, env_params)  # the four Khepera controllers
 
 
 __all__ = ["CONTROLLERS", "check_controller", "make_controller", *_LAZY]
