@@ -114,6 +114,24 @@ def test_resume_accepts_options_equal_to_the_run(capsys, copy):
     assert code == 0, err
 
 
+def test_a_run_folder_has_one_writer_at_a_time(capsys, copy, tmp_path):
+    from rovernav._folder_lock import FolderLock
+
+    busy = "is in use: another rovernav process is training into it"
+    empty = tmp_path / "new"
+    empty.mkdir()
+    with FolderLock() as held, FolderLock() as held_new:
+        held.acquire(copy)  # as the process that trains into it would
+        held_new.acquire(empty)
+        refused(capsys, copy, ["train", ENV, "dqn-her", "--out", copy, "--resume"], busy)
+        code, err = run_cli(capsys, "train", ENV, "dqn", "--out", empty, *TINY)
+        assert code == 2 and len(err) == 1 and busy in err[0], err
+        assert not any(empty.iterdir())
+    # Given back (as at the end of that process), the finished run resumes to its end.
+    code, err = run_cli(capsys, "train", ENV, "dqn-her", "--out", copy, "--resume", "--quiet")
+    assert code == 0, err
+
+
 def test_eval_run_refuses_env_options(capsys, copy):
     refused(capsys, copy, ["eval", "--run", copy, "--density", "0.4"], "go with --env")
     # An --env other than the run's was ignored once (the run's own env was evaluated).

@@ -147,6 +147,24 @@ def test_partly_finished_folder_keeps_its_cells(cli, in_process, tmp_path):
     assert before == after
 
 
+def test_a_study_folder_has_one_writer_at_a_time(cli_main, in_process, tmp_path):
+    import shutil
+
+    from rovernav._folder_lock import FolderLock
+
+    out = tmp_path / "study"
+    shutil.copytree(in_process, out)
+    (out / "study.json").write_text(json.dumps({"study": "gdh-dqn", "quick": True, "seeds": 2}))
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    with FolderLock() as held:
+        held.acquire(out)  # as a `reproduce` running in it would
+        code, _, err = cli_main("reproduce", "gdh-dqn", "--quick", "--out", out)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    assert "is in use: another rovernav process is reproducing a study in it" in lines[0]
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+
+
 def test_results_csv_long_form(tmp_path):
     from rovernav.experiments import gdh_dqn
 

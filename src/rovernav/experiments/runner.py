@@ -32,6 +32,7 @@ from typing import Any
 import jax
 
 from rovernav._compile import MIN_COMPILE_TIME, apply_cache_settings, cache_settings
+from rovernav._folder_lock import FolderLock
 from rovernav.agents.common.driver import RunConfig, UserError, train
 
 #: Files of a finished cell that a Ray task sends back (the checkpoint is large, 170 MB for
@@ -343,15 +344,21 @@ def train_study(
 
         jobs = usable_cpus() if quick else 1
     settings = {"study": name, "quick": quick, "seeds": n}
-    check_output(out, settings)
-    cell_list = make_cells(n, quick)
-    check_cells(out, cell_list)
-    t0 = time.perf_counter()
-    with ray_session(ray_address):  # Ray up (or refused) before the folder is written
-        out.mkdir(parents=True, exist_ok=True)
-        if not (out / "study.json").exists():
-            (out / "study.json").write_text(json.dumps(settings) + "\n")
-        ran = run_cells(cell_list, out, ray_address, progress=progress, jobs=jobs)
+    # One process trains a study's cells at a time (its report is rewritten from them).
+    with FolderLock("reproducing a study in it") as lock:
+        if out.is_dir():
+            lock.acquire(out)
+        check_output(out, settings)
+        cell_list = make_cells(n, quick)
+        check_cells(out, cell_list)
+        t0 = time.perf_counter()
+        with ray_session(ray_address):  # Ray up (or refused) before the folder is written
+            out.mkdir(parents=True, exist_ok=True)
+            lock.acquire(out)
+            check_output(out, settings)  # again under the lock
+            if not (out / "study.json").exists():
+                (out / "study.json").write_text(json.dumps(settings) + "\n")
+            ran = run_cells(cell_list, out, ray_address, progress=progress, jobs=jobs)
     return settings, cell_list, ran, t0
 
 

@@ -484,6 +484,14 @@ def _check_same_env_params(rc: RunConfig, saved: RunConfig, have) -> None:
             raise UserError(f"--resume: {key}={a!r} conflicts with the run's saved {key}={b!r}")
 
 
+def _check_empty(out: Path) -> None:
+    if out.exists() and any(out.iterdir()):
+        raise UserError(
+            f"output folder {out} is not empty; pass --resume to continue its run "
+            "or choose another --out"
+        )
+
+
 def train(
     rc: RunConfig,
     out_dir: str | Path,
@@ -492,11 +500,18 @@ def train(
     max_chunks: int | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) into ``out_dir``; returns the summary. ``max_chunks`` stops early
-    after that many chunks in this call (for tests of ``resume``)."""
+    after that many chunks in this call (for tests of ``resume``). One process at a time
+    writes a run folder (``rovernav._folder_lock``): a second is refused."""
+    from rovernav._folder_lock import FolderLock
+
+    with FolderLock("training into it") as lock:
+        return _train(rc, Path(out_dir), resume, progress, max_chunks, lock)
+
+
+def _train(rc: RunConfig, out: Path, resume, progress, max_chunks, lock) -> dict[str, Any]:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    out = Path(out_dir)
     console = Console(stderr=True)
     start_chunk = 0
     if rc.reward is not None:
@@ -507,6 +522,8 @@ def train(
         except RewardSpecError as e:
             raise UserError(str(e)) from None
     if resume:
+        if out.is_dir():
+            lock.acquire(out)  # before anything of the run is read
         saved = read_run_config(out, f"--resume: {out} holds no run to resume (no config.json)")
         for name, given, have in [
             ("env", rc.env_id, saved.env_id),
@@ -544,11 +561,9 @@ def train(
             state, elapsed0 = run.init(run.seed_keys()), 0.0
     else:
         run = Run(rc)  # validates env, agent and config before the folder is looked at
-        if out.exists() and any(out.iterdir()):
-            raise UserError(
-                f"output folder {out} is not empty; pass --resume to continue its run "
-                "or choose another --out"
-            )
+        if out.is_dir():
+            lock.acquire(out)
+        _check_empty(out)
         # Config is now fully validated; only now write anything.
         rc.agent_config = config_to_json(run.cfg)
         reward_file = None  # the reward function's source file, kept with the run
@@ -559,6 +574,8 @@ def train(
             rc.reward_sha256 = sha256(reward_file) if reward_file else None
         run.prepare()
         out.mkdir(parents=True, exist_ok=True)
+        lock.acquire(out)
+        _check_empty(out)  # again under the lock: another process may have begun a run here
         _write_json(out / "config.json", rc.to_json())
         if reward_file is not None:
             shutil.copyfile(reward_file, out / "reward.py")
