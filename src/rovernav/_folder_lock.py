@@ -4,7 +4,7 @@ Two ``rovernav train`` (or ``reproduce``) processes writing one folder would int
 their checkpoints, metrics and summaries. The lock is ``flock`` on a descriptor of the
 folder (no lock file, so a refused command leaves the folder as it was); the system drops
 it when the process ends, however it ends, so a killed run leaves no stale lock. Where
-``fcntl`` is missing (Windows) the lock is a no-op.
+``fcntl`` is missing (Windows) or the file system has no ``flock`` the lock is a no-op.
 """
 
 from __future__ import annotations
@@ -31,7 +31,10 @@ class FolderLock:
     def acquire(self, folder: Path) -> None:
         if fcntl is None or self._fd is not None:
             return
-        fd = os.open(folder, os.O_RDONLY)
+        try:
+            fd = os.open(folder, os.O_RDONLY)
+        except OSError:
+            return  # a folder that cannot be opened so: the writes will say what is wrong
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -40,6 +43,9 @@ class FolderLock:
                 f"{folder} is in use: another rovernav process is {self.what} (wait for it "
                 "to end, or choose another --out)"
             ) from None
+        except OSError:  # a file system without flock (some network mounts): no lock
+            os.close(fd)
+            return
         self._fd = fd
 
     def release(self) -> None:
