@@ -744,7 +744,7 @@ def _check_reproduce(a: Reproduce) -> None:
 def cmd_reproduce(a: Reproduce) -> int:
     import importlib
 
-    _check_reproduce(a)
+    # Its study, --seeds and --jobs were checked before JAX came in (check_names).
     module = importlib.import_module(STUDIES[a.study][0])
     out = a.out or Path("results") / (a.study + ("-quick" if a.quick else ""))
     _check_writable(out, folder=True)

@@ -354,8 +354,9 @@ def train_study(
         t0 = time.perf_counter()
         with ray_session(ray_address):  # Ray up (or refused) before the folder is written
             out.mkdir(parents=True, exist_ok=True)
-            lock.acquire(out)
-            check_output(out, settings)  # again under the lock
+            if not lock.held:  # a new folder: lock it, and look again under the lock
+                lock.acquire(out)
+                check_output(out, settings)
             if not (out / "study.json").exists():
                 (out / "study.json").write_text(json.dumps(settings) + "\n")
             ran = run_cells(cell_list, out, ray_address, progress=progress, jobs=jobs)

@@ -574,8 +574,9 @@ def _train(rc: RunConfig, out: Path, resume, progress, max_chunks, lock) -> dict
             rc.reward_sha256 = sha256(reward_file) if reward_file else None
         run.prepare()
         out.mkdir(parents=True, exist_ok=True)
-        lock.acquire(out)
-        _check_empty(out)  # again under the lock: another process may have begun a run here
+        if not lock.held:  # a new folder: lock it, and look again (another run may be here)
+            lock.acquire(out)
+            _check_empty(out)
         _write_json(out / "config.json", rc.to_json())
         if reward_file is not None:
             shutil.copyfile(reward_file, out / "reward.py")
