@@ -37,6 +37,7 @@ MISS = re.compile(r"PERSISTENT COMPILATION CACHE MISS for '([^']*)' with key '([
 _current: list[str] = ["<collection>"]
 _stats: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
 _misses: list[tuple[str, str, str]] = []
+_programs: list[tuple[str, str, float]] = []  # (test, program name, backend compile seconds)
 
 
 class _MissLog(logging.Handler):
@@ -49,9 +50,11 @@ class _MissLog(logging.Handler):
 def pytest_configure(config):
     from jax import monitoring
 
-    def on_duration(event, duration, **_):
+    def on_duration(event, duration, fun_name="?", **_):
         if event in EVENTS:
             _stats[_current[0]][EVENTS[event]] += duration
+            if EVENTS[event] == "compile":
+                _programs.append((_current[0], fun_name, duration))
 
     def on_event(event, **_):
         if event == "/jax/compilation_cache/cache_hits":
@@ -71,7 +74,11 @@ def pytest_runtest_logstart(nodeid, location):
 def pytest_unconfigure(config):
     OUT.mkdir(parents=True, exist_ok=True)
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
-    data = {"stats": {k: dict(v) for k, v in _stats.items()}, "misses": _misses}
+    data = {
+        "stats": {k: dict(v) for k, v in _stats.items()},
+        "misses": _misses,
+        "programs": _programs,
+    }
     (OUT / f"{worker}.json").write_text(json.dumps(data))
 
 
@@ -83,11 +90,13 @@ def report(junit: Path) -> None:
         wall[case.get("classname", "").replace(".", "/") + ".py"] += float(case.get("time", 0))
     per_file: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     keys: collections.Counter = collections.Counter()
+    programs: list[tuple[str, str, float]] = []
     for path in sorted(OUT.glob("*.json")):
         data = json.loads(path.read_text())
         for test, s in data["stats"].items():
             per_file[test.split("::")[0]].update(s)
         keys.update(key for _, _, key in data["misses"])
+        programs.extend(tuple(p) for p in data.get("programs", ()))
     head = ("test file", "wall", "compile", "trace", "lower", "hits")
     print("{:50s} {:>7s} {:>8s} {:>6s} {:>6s} {:>5s}".format(*head))
     for f, w in wall.most_common():
@@ -105,6 +114,28 @@ def report(junit: Path) -> None:
     )
     again = sum(1 for n in keys.values() if n > 1)
     print(f"{sum(keys.values())} programs compiled, {len(keys)} distinct, {again} more than once")
+    if programs:
+        _programs_report(programs)
+
+
+def _programs_report(programs: list[tuple[str, str, float]], top: int = 25) -> None:
+    """How the compile seconds spread over programs by size, and the longest ones."""
+    bins = [(0.0, 0.1), (0.1, 0.5), (0.5, 2.0), (2.0, 5.0), (5.0, float("inf"))]
+    print("\nbackend compile by program: seconds each / programs / seconds in all")
+    for lo, hi in bins:
+        sel = [d for _, _, d in programs if lo <= d < hi]
+        print(f"  [{lo:g}, {hi:g}) s: {len(sel):5d} programs {sum(sel):8.1f} s")
+    by_name: collections.Counter = collections.Counter()
+    count: collections.Counter = collections.Counter()
+    for _, name, d in programs:
+        by_name[name] += d
+        count[name] += 1
+    print(f"\nprogram names with the most compile seconds (top {top}): seconds / times")
+    for name, d in by_name.most_common(top):
+        print(f"  {d:8.1f} {count[name]:5d}  {name}")
+    print(f"\nlongest single compiles (top {top}): seconds, program, test")
+    for test, name, d in sorted(programs, key=lambda p: -p[2])[:top]:
+        print(f"  {d:7.2f}  {name}  {test}")
 
 
 if __name__ == "__main__":

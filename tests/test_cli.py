@@ -404,6 +404,24 @@ BAD = [
     ),
     (["train", "rovernav/KheperaPositionContinuous-v0", "dqn-khepera"], "discrete action space"),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
+    # A flag's value of the wrong type: the flag, the type in words and the value, whole.
+    (
+        ["train", ENV, "dqn", "--steps", "1e5"],
+        "--steps takes a whole number, got '1e5' (write 100000)",
+    ),
+    (["train", ENV, "dqn", "--seeds", "two"], "--seeds takes a whole number, got 'two'"),
+    (["train", ENV, "dqn", "--density", "high"], "--density takes a number, got 'high'"),
+    (
+        ["eval", "--env", ENV, "--controller", "astar", "--episodes", "1.5"],
+        "--episodes takes a whole number, got '1.5'",
+    ),
+    # tyro's missing and unknown names, without the help text after them.
+    (["train", ENV], "rovernav train needs AGENT (see rovernav train --help)"),
+    (["render", "--env", ENV, "--controller", "astar"], "rovernav render needs --out PATH"),
+    (["train", ENV, "dqn", "--steps"], "--steps needs a value"),
+    # Near names of this command only (tyro suggests render's --seed as well).
+    (["train", ENV, "dqn", "--sed", "3"], "Unrecognized options --sed, 3 (did you mean --seeds?)"),
+    (["trian", ENV, "dqn"], "unknown command 'trian' (commands: list, train, eval,"),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),
     (["eval", "--env", ENV, "--controller", "ipc"], "drives the Khepera position envs"),
     (["eval", "--env", "rovernav/KheperaPosition-v0", "--controller", "villela"], "discrete"),

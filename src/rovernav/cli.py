@@ -831,15 +831,19 @@ def _parse(argv):
         if e.code in (0, None):
             raise
         text = " ".join(err.getvalue().split())
-        raise CliError(_short_tyro_error(text)) from None
+        raise CliError(_short_tyro_error(text, argv[0] if argv else None)) from None
 
 
-def _short_tyro_error(text: str) -> str:
+def _short_tyro_error(text: str, command: str | None = None) -> str:
     """tyro draws a box of several lines; keep the sentence that names the problem."""
     import re
 
     text = re.sub(r"[│╭╮╰╯─━┃┏┓┗┛]+", " ", text)
+    text = re.sub(r"(?<!\S)-{3,}(?!\S)", " ", text)  # the rules of its ASCII boxes
     text = " ".join(text.split())
+    short = _bad_typed_value(text) or _missing_or_unknown(text, command)
+    if short:
+        return short
     for marker in (
         "Unrecognized options:",
         "Required options",
@@ -851,6 +855,101 @@ def _short_tyro_error(text: str) -> str:
         if i >= 0:
             return text[i : i + 200].split(" For full helptext")[0].strip()
     return text[:200] or "invalid arguments (see rovernav --help)"
+
+
+def _missing_or_unknown(text: str, command: str | None) -> str | None:
+    """tyro's missing-argument and unknown-option messages, without the help text that
+    follows them: "rovernav render needs --out PATH (see rovernav render --help)",
+    "Unrecognized option --jsn (did you mean --json?)"."""
+    import re
+
+    m = re.search(r"Required options Missing from (rovernav \w+): (.*)", text)
+    if m:
+        cmd, rest = m.groups()
+        names = []
+        for entry in rest.split("(required)"):
+            words = entry.split()
+            if not words or not re.fullmatch(r"--[\w-]+|[A-Z][A-Z_]*", words[0]):
+                continue
+            name = words[0]
+            if name.startswith("--") and len(words) > 1 and re.fullmatch(r"[A-Z]+", words[1]):
+                name += " " + words[1]
+            names.append(name)
+        if names:
+            return f"{cmd} needs {', '.join(names)} (see {cmd} --help)"
+    m = re.search(r"Missing value for argument '(--[\w-]+)'", text)
+    if m:
+        return f"{m.group(1)} needs a value"
+    end = r"(?= For full|$)"
+    m = re.search(
+        r"Unrecognized options: (.*?)(?= Perhaps you meant| Available subcommands| For full|$)"
+        rf"(?: Perhaps you meant:(.*?){end}| Available subcommands: (.*?){end})?",
+        text,
+    )
+    if m:
+        given = [o for o in m.group(1).split(", ") if o]
+        if m.group(3):  # the first word is no command
+            return f"unknown command {given[0]!r} (commands: {m.group(3).strip()})"
+        said = f"Unrecognized option{'s' if len(given) > 1 else ''} {', '.join(given)}"
+        near = _suggested_flags(m.group(2) or "", command)
+        return said + (f" (did you mean {near[0]}?)" if near else "")
+    return None
+
+
+def _suggested_flags(block: str, command: str | None) -> list[str]:
+    """The flags of ``command`` in tyro's "Perhaps you meant:" block, which lists near
+    names of every subcommand, each entry ending "in rovernav CMD --help" (an entry that
+    starts with no flag is the previous flag's, in another command)."""
+    import re
+
+    parts = re.split(r" in rovernav (\w+) --help", block)
+    flags, flag = [], None
+    for chunk, cmd in zip(parts[0:-1:2], parts[1::2], strict=True):
+        m = re.match(r"\s*(--[\w-]+)", chunk)
+        flag = m.group(1) if m else flag
+        if flag and cmd == command and flag not in flags:
+            flags.append(flag)
+    return flags
+
+
+#: tyro's names of the value types our options take, and how a message names them.
+_TYPE_WORDS = {"INT": "a whole number", "FLOAT": "a number", "PATH": "a path", "STR": "a string"}
+
+
+def _bad_typed_value(text: str) -> str | None:
+    """``--steps 1e5``: tyro's message ("Error parsing --steps: no type matching
+    {None}|INT could be instantiated from ['1e5']. Got errors: ...", cut mid-word by the
+    200 characters kept) becomes "--steps takes a whole number, got '1e5'"."""
+    import re
+
+    m = re.search(r"Error parsing (--[\w-]+): (.*)", text)
+    if not m:
+        return None
+    flag, rest = m.groups()
+    kind = re.search(r"\b(INT|FLOAT|PATH|STR)\b", rest)
+    if not kind:
+        if "invalid literal for int()" in rest:
+            kind_word = _TYPE_WORDS["INT"]
+        elif "could not convert string to float" in rest:
+            kind_word = _TYPE_WORDS["FLOAT"]
+        else:
+            return None
+    else:
+        kind_word = _TYPE_WORDS[kind.group(1)]
+    value = re.search(r"from \[(.*?)\]", rest) or re.search(r": ('[^']*')", rest)
+    if not value:
+        return f"{flag} takes {kind_word}"
+    got = value.group(1)
+    hint = ""
+    if kind_word == _TYPE_WORDS["INT"]:
+        try:
+            number = float(got.strip("'"))
+        except ValueError:
+            pass
+        else:
+            if number.is_integer():
+                hint = f" (write {int(number)})"
+    return f"{flag} takes {kind_word}, got {got}{hint}"
 
 
 def _silence_stdout() -> None:
