@@ -69,3 +69,21 @@ def test_over_seeds_maps_a_function_per_seed():
     f = over_seeds(lambda x: x * 2 + 1, 6)
     x = np.arange(12, dtype=np.float32).reshape(6, 2)
     np.testing.assert_array_equal(np.asarray(f(x)), x * 2 + 1)
+
+
+def test_the_scene_bank_is_an_argument_of_the_training_programs_not_a_constant():
+    # A closed-over bank would be copied into each program (and its cache entry): 2,040 more
+    # 10x10 scenes are 816 kB of window masks alone, printed twice as large in the text.
+    sizes = {}
+    for bank in (8, 2_048):
+        run = _run(None, seeds=2)
+        run.prepare(bank_size=bank)
+        state = jax.eval_shape(run.init, run.seed_keys())
+        init, chunk = run.programs
+        assert run.bank.shortest.shape == (bank,)
+        sizes[bank] = (
+            len(jax.jit(init).lower(run.seed_keys(), run.bank).as_text()),  # jit_once: a function
+            len(chunk.lower(state, run.bank).as_text()),
+        )
+    for small, large in zip(sizes[8], sizes[2_048], strict=True):
+        assert abs(large - small) < 10_000, sizes
