@@ -422,6 +422,12 @@ BAD = [
     # Near names of this command only (tyro suggests render's --seed as well).
     (["train", ENV, "dqn", "--sed", "3"], "Unrecognized options --sed, 3 (did you mean --seeds?)"),
     (["trian", ENV, "dqn"], "unknown command 'trian' (commands: list, train, eval,"),
+    # Another command's option: which commands take it.
+    (["eval", "--run", "r", "--seed", "3"], "rovernav eval takes no --seed (rovernav render does;"),
+    (
+        ["eval", "--env", ENV, "--controller", "astar", "--overwrite"],
+        "takes no --overwrite (rovernav plot and rovernav render do; see rovernav eval --help)",
+    ),
     (["eval", "--env", ENV, "--controller", "teleport"], "unknown controller"),
     (["eval", "--env", ENV, "--controller", "ipc"], "drives the Khepera position envs"),
     (["eval", "--env", "rovernav/KheperaPosition-v0", "--controller", "villela"], "discrete"),

@@ -880,6 +880,18 @@ def _missing_or_unknown(text: str, command: str | None) -> str | None:
     m = re.search(r"Missing value for argument '(--[\w-]+)'", text)
     if m:
         return f"{m.group(1)} needs a value"
+    m = re.search(r"Unrecognized or misplaced options: (.*?) Arguments are applied", text)
+    if m:  # an option of another command: say which commands take it
+        given = re.findall(r"(\S+) \(applied to rovernav (\w+)\)", m.group(1))
+        flags = [f for f, _ in given if f.startswith("-")] or [f for f, _ in given]
+        cmd = given[0][1] if given else command
+        block = text.split("Perhaps you meant:", 1)[1] if "Perhaps you meant:" in text else ""
+        takers = [c for f, c in _suggested_flags(block) if f == flags[0]] if flags else []
+        names = [f"rovernav {c}" for c in takers]
+        who = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
+        note = f"{who} {'does' if len(names) == 1 else 'do'}; " if names else ""
+        flag = flags[0] if flags else "such option"
+        return f"rovernav {cmd} takes no {flag} ({note}see rovernav {cmd} --help)"
     end = r"(?= For full|$)"
     m = re.search(
         r"Unrecognized options: (.*?)(?= Perhaps you meant| Available subcommands| For full|$)"
@@ -891,25 +903,25 @@ def _missing_or_unknown(text: str, command: str | None) -> str | None:
         if m.group(3):  # the first word is no command
             return f"unknown command {given[0]!r} (commands: {m.group(3).strip()})"
         said = f"Unrecognized option{'s' if len(given) > 1 else ''} {', '.join(given)}"
-        near = _suggested_flags(m.group(2) or "", command)
+        near = [f for f, c in _suggested_flags(m.group(2) or "") if c == command]
         return said + (f" (did you mean {near[0]}?)" if near else "")
     return None
 
 
-def _suggested_flags(block: str, command: str | None) -> list[str]:
-    """The flags of ``command`` in tyro's "Perhaps you meant:" block, which lists near
-    names of every subcommand, each entry ending "in rovernav CMD --help" (an entry that
-    starts with no flag is the previous flag's, in another command)."""
+def _suggested_flags(block: str) -> list[tuple[str, str]]:
+    """(flag, command) pairs of tyro's "Perhaps you meant:" block, which lists near names
+    of every subcommand, each entry ending "in rovernav CMD --help" (an entry that starts
+    with no flag is the previous flag's, in another command), first seen first."""
     import re
 
     parts = re.split(r" in rovernav (\w+) --help", block)
-    flags, flag = [], None
+    pairs, flag = [], None
     for chunk, cmd in zip(parts[0:-1:2], parts[1::2], strict=True):
         m = re.match(r"\s*(--[\w-]+)", chunk)
         flag = m.group(1) if m else flag
-        if flag and cmd == command and flag not in flags:
-            flags.append(flag)
-    return flags
+        if flag and (flag, cmd) not in pairs:
+            pairs.append((flag, cmd))
+    return pairs
 
 
 #: tyro's names of the value types our options take, and how a message names them.
