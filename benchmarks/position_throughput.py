@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from bench_report import report
 
+from rovernav.agents.common.driver import over_seeds
 from rovernav.envs.position import PositionEnv
 from rovernav.envs.sim.sensors import KHEPERA_IV_IR_ANGLES_DEG
 from rovernav.envs.wrappers import AutoReset, VmapEnv
@@ -226,19 +227,24 @@ def lockstep_check(env: PositionEnv, params, steps: int = 400, n: int = 8) -> fl
     return worst
 
 
-def rovernav_steps_per_s(env, params, n_envs: int, steps: int, repeats: int = 3) -> float:
-    venv = VmapEnv(AutoReset(env), n_envs)
+def rovernav_steps_per_s(
+    env, params, n_envs: int, steps: int, repeats: int = 3, groups: int = 1
+) -> float:
+    """``groups`` > 1: the copies in that many groups side by side through the driver's
+    ``over_seeds``, one group per device (one device per core, ``rovernav._devices``), as
+    ``env_throughput.py``'s ``_split`` rows."""
+    per = n_envs // groups
+    venv = VmapEnv(AutoReset(env), per)
     scale = jnp.asarray([params.v_max, 2 * params.w_max], jnp.float32)
     shift = jnp.asarray([0.0, params.w_max], jnp.float32)
 
-    @jax.jit
     def run(key):
         obs, s = venv.reset(key, params)
 
         def body(c, i):
             s, acc = c
             k = jax.random.fold_in(key, i)
-            a = jax.random.uniform(k, (n_envs, 2)) * scale - shift
+            a = jax.random.uniform(k, (per, 2)) * scale - shift
             obs, s, r, term, trunc, _ = venv.step(k, s, a, params)
             # Consume the outputs so that nothing is optimised away.
             return (s, acc + r.sum() + obs[:, 0].sum() + term.sum()), None
@@ -246,13 +252,18 @@ def rovernav_steps_per_s(env, params, n_envs: int, steps: int, repeats: int = 3)
         (s, acc), _ = jax.lax.scan(body, (s, jnp.float32(0)), jnp.arange(steps))
         return acc
 
-    jax.block_until_ready(run(jax.random.PRNGKey(1)))  # compile
+    grouped = over_seeds(run, groups)  # vmapped over the groups, split over the devices
+
+    def keys(i):
+        return jax.random.split(jax.random.PRNGKey(i), groups)
+
+    jax.block_until_ready(grouped(keys(1)))  # compile
     best = float("inf")
     for r in range(repeats):
         t = time.perf_counter()
-        jax.block_until_ready(run(jax.random.PRNGKey(2 + r)))
+        jax.block_until_ready(grouped(keys(2 + r)))
         best = min(best, time.perf_counter() - t)
-    return n_envs * steps / best
+    return per * groups * steps / best
 
 
 def numpy_steps_per_s(env, params, n_envs: int, steps: int) -> float:
@@ -286,6 +297,12 @@ def main():
     }
     for n in a.envs:
         rows[f"rovernav_jax_{n}"] = rovernav_steps_per_s(env, params, n, a.steps)
+    cores = len(jax.devices())
+    if cores > 1:
+        for n in a.envs:
+            rows[f"rovernav_jax_{n}_split"] = rovernav_steps_per_s(
+                env, params, n, a.steps, groups=cores
+            )
     report(rows, "numpy_python_loop_1_env", "steps/s", a.json, digits=0)
     if not a.json:
         best = max(v for k, v in rows.items() if k.startswith("rovernav"))
@@ -293,7 +310,7 @@ def main():
         print(
             f"{arena}; lockstep max |obs diff| {worst:.1e}; best rovernav / vectorised numpy "
             f"{best / rows['numpy_vectorised_4096']:.1f}x; jax {jax.__version__} on "
-            f"{jax.devices()[0].platform}"
+            f"{jax.devices()[0].platform}; _split: over {cores} devices (one per core)"
         )
 
 
