@@ -376,6 +376,8 @@ BAD = [
     (["train", ENV, "dqn", "--steps", "-5"], "--steps"),
     (["train", ENV, "dqn", "--set", "learning_rat=0.1"], "unknown config key 'learning_rat'"),
     (["train", ENV, "dqn", "--seeds", "0"], "--seeds"),
+    # A constructor argument is not a runtime parameter: another id makes that env.
+    (["train", ENV, "dqn", "--env-set", "height=15"], "'height' is fixed by the env id"),
     # A value of the wrong kind: the key and the type in words, not ``<class 'float'>``.
     (["train", ENV, "dqn", "--set", "lr=fast"], "config key 'lr': cannot use 'fast' as float"),
     (["train", ENV, "dqn", "--set", "hidden=64,wide"], "cannot use '64,wide' as tuple of int"),

@@ -11,6 +11,7 @@ bootstrap through truncation and not through termination.
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
@@ -218,7 +219,11 @@ class Env(ABC, Generic[TState, TParams]):
 
 
 def coerce_overrides(
-    base: Any, overrides: dict[str, Any], error: type[Exception], raw: tuple[str, ...] = ()
+    base: Any,
+    overrides: dict[str, Any],
+    error: type[Exception],
+    raw: tuple[str, ...] = (),
+    env: Any = None,
 ) -> dict[str, Any]:
     """``overrides`` for the params dataclass ``base``, typed like its defaults.
 
@@ -226,13 +231,22 @@ def coerce_overrides(
     floats (NaN, inf) raise ``error`` naming the key (strings from the command line are
     accepted). Keys in ``raw`` are passed through for the env to check. A field of any
     other type (e.g. the scene bank the driver attaches) is internal: setting it raises.
+    A key that is an argument of ``env``'s constructor (the map size, the window) is
+    refused as such: it makes another env (another id, or the class in Python).
     """
     fields = base.__dataclass_fields__
     settable = [k for k in fields if k in raw or type(getattr(base, k)) in (bool, int, float)]
     unknown = set(overrides) - set(fields)
     if unknown:
         known = ", ".join(sorted(settable))
-        raise error(f"unknown env parameter {sorted(unknown)[0]!r} (known: {known})")
+        key = sorted(unknown)[0]
+        if env is not None and key in inspect.signature(type(env)).parameters:
+            name = type(env).__name__
+            raise error(
+                f"{key!r} is fixed by the env id (a constructor argument of {name}: another "
+                f"id, or {name}({key}=...) in Python); its runtime parameters: {known}"
+            )
+        raise error(f"unknown env parameter {key!r} (known: {known})")
     typed = {}
     for k, v in overrides.items():
         kind = type(getattr(base, k))

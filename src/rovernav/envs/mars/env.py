@@ -212,7 +212,7 @@ class MarsEnv(Env[MarsState, MarsParams]):
     def make_params(self, **overrides: Any) -> MarsParams:
         """Default params with ``overrides``, validated (raises ``SceneConfigError``)."""
         base = self.default_params
-        typed = coerce_overrides(base, overrides, SceneConfigError)
+        typed = coerce_overrides(base, overrides, SceneConfigError, env=self)
         params = base.replace(**typed)
         self.validate(params)
         return params

@@ -233,7 +233,7 @@ class PositionEnv(Env[PositionState, PositionParams]):
         """
         base = self.default_params
         raw = ("test_bearings", "sequence_bearings", "scene")
-        typed = coerce_overrides(base, overrides, PositionConfigError, raw=raw)
+        typed = coerce_overrides(base, overrides, PositionConfigError, raw=raw, env=self)
         for k, v in list(typed.items()):
             if k in ("test_bearings", "sequence_bearings"):
                 typed[k] = jnp.asarray(np.asarray(v, np.float32).reshape(-1))
