@@ -227,6 +227,7 @@ class Run:
             self._agent = self.spec.make_train(self.cfg, self.train_env, params)
         except ConfigError as e:
             raise UserError(str(e)) from None
+        self.programs = self.bank = None
         if bank is None:
             self.init = self.over_seeds(self._agent.init, once=True)
             self.chunk = self.over_seeds(self._agent.train_chunk)
@@ -235,11 +236,12 @@ class Run:
         # The bank goes into ``init`` and the chunk as an argument, not as a constant of
         # their programs: XLA copies a closed-over array into each program that reads it,
         # and into its entry of the compilation cache. GDH-DQN on multi-goal 20x30, 2 seeds
-        # (32,768 scenes, 4,000 steps; 2-core AMD EPYC): the cache's entries 43 MB against
-        # 1.0 MB, the process's peak RSS 1,026 MB against 802 MB on a warm cache and about
-        # 1,370 against 1,240 MB on none; its time the same within the machine's spread.
-        # The agent is built again in the trace, on the traced bank; building one is cheap
-        # (``__init__`` above builds it twice). Same bits: test_compile_options.py.
+        # (32,768 scenes, 4,000 steps; 2-core AMD EPYC): the cache's entries 43 MiB against
+        # 1.0 MiB, the process's peak RSS 1,002 MiB against 783 MiB on a warm cache and
+        # 1,335-1,344 against 1,187-1,229 MiB on none; its time the same within the
+        # machine's spread. The agent is built again in the trace, on the traced bank;
+        # building one is cheap (``__init__`` above builds it twice). The same bits: the
+        # checkpoint of ``make demo``'s run before and after; test_compile_options.py.
         def on_bank(method):
             def fn(x, b):
                 agent = self.spec.make_train(self.cfg, self.train_env, params.replace(bank=b))
