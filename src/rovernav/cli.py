@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import sys
 from contextlib import redirect_stderr
 from dataclasses import dataclass
@@ -836,14 +837,13 @@ def _parse(argv):
 
 def _short_tyro_error(text: str, command: str | None = None) -> str:
     """tyro draws a box of several lines; keep the sentence that names the problem."""
-    import re
-
     text = re.sub(r"[│╭╮╰╯─━┃┏┓┗┛]+", " ", text)
     text = re.sub(r"(?<!\S)-{3,}(?!\S)", " ", text)  # the rules of its ASCII boxes
     text = " ".join(text.split())
-    short = _bad_typed_value(text) or _missing_or_unknown(text, command)
-    if short:
-        return short
+    for short in (_bad_typed_value, _missing, _misplaced, _unrecognized):
+        said = short(text, command)
+        if said:
+            return said
     for marker in (
         "Unrecognized options:",
         "Required options",
@@ -857,12 +857,44 @@ def _short_tyro_error(text: str, command: str | None = None) -> str:
     return text[:200] or "invalid arguments (see rovernav --help)"
 
 
-def _missing_or_unknown(text: str, command: str | None) -> str | None:
-    """tyro's missing-argument and unknown-option messages, without the help text that
-    follows them: "rovernav render needs --out PATH (see rovernav render --help)",
-    "Unrecognized option --jsn (did you mean --json?)"."""
-    import re
+#: tyro's names of the value types our options take, and how a message names them.
+_TYPE_WORDS = {"INT": "a whole number", "FLOAT": "a number", "PATH": "a path", "STR": "a string"}
 
+
+def _bad_typed_value(text: str, command: str | None) -> str | None:
+    """``--steps 1e5``: tyro's "Error parsing --steps: no type matching {None}|INT could be
+    instantiated from ['1e5']. Got errors: ..." becomes "--steps takes a whole number, got
+    '1e5' (write 100000)"."""
+    m = re.search(r"Error parsing (--[\w-]+): (.*)", text)
+    if not m:
+        return None
+    flag, rest = m.groups()
+    kind = re.search(r"\b(INT|FLOAT|PATH|STR)\b", rest)
+    if kind:
+        kind = kind.group(1)
+    elif "invalid literal for int()" in rest:
+        kind = "INT"
+    elif "could not convert string to float" in rest:
+        kind = "FLOAT"
+    else:
+        return None
+    said = f"{flag} takes {_TYPE_WORDS[kind]}"
+    value = re.search(r"from \[(.*?)\]", rest) or re.search(r": ('[^']*')", rest)
+    if not value:
+        return said
+    got = value.group(1)
+    try:
+        number = float(got.strip("'"))
+    except ValueError:
+        number = None
+    whole = kind == "INT" and number is not None and number.is_integer()
+    hint = f" (write {int(number)})" if whole else ""
+    return f"{said}, got {got}{hint}"
+
+
+def _missing(text: str, command: str | None) -> str | None:
+    """ "rovernav render needs --out PATH (see rovernav render --help)", "--steps needs a
+    value": tyro's missing-argument messages without the help text after them."""
     m = re.search(r"Required options Missing from (rovernav \w+): (.*)", text)
     if m:
         cmd, rest = m.groups()
@@ -871,49 +903,53 @@ def _missing_or_unknown(text: str, command: str | None) -> str | None:
             words = entry.split()
             if not words or not re.fullmatch(r"--[\w-]+|[A-Z][A-Z_]*", words[0]):
                 continue
-            name = words[0]
-            if name.startswith("--") and len(words) > 1 and re.fullmatch(r"[A-Z]+", words[1]):
-                name += " " + words[1]
-            names.append(name)
+            metavar = len(words) > 1 and words[0].startswith("--") and words[1].isupper()
+            names.append(" ".join(words[:2]) if metavar else words[0])
         if names:
             return f"{cmd} needs {', '.join(names)} (see {cmd} --help)"
     m = re.search(r"Missing value for argument '(--[\w-]+)'", text)
-    if m:
-        return f"{m.group(1)} needs a value"
+    return f"{m.group(1)} needs a value" if m else None
+
+
+def _misplaced(text: str, command: str | None) -> str | None:
+    """Another command's option: "rovernav eval takes no --seed (rovernav render does; see
+    rovernav eval --help)"."""
     m = re.search(r"Unrecognized or misplaced options: (.*?) Arguments are applied", text)
-    if m:  # an option of another command: say which commands take it
-        given = re.findall(r"(\S+) \(applied to rovernav (\w+)\)", m.group(1))
-        flags = [f for f, _ in given if f.startswith("-")] or [f for f, _ in given]
-        cmd = given[0][1] if given else command
-        block = text.split("Perhaps you meant:", 1)[1] if "Perhaps you meant:" in text else ""
-        takers = [c for f, c in _suggested_flags(block) if f == flags[0]] if flags else []
-        names = [f"rovernav {c}" for c in takers]
-        who = " and ".join([", ".join(names[:-1]), names[-1]] if len(names) > 1 else names)
-        note = f"{who} {'does' if len(names) == 1 else 'do'}; " if names else ""
-        flag = flags[0] if flags else "such option"
-        return f"rovernav {cmd} takes no {flag} ({note}see rovernav {cmd} --help)"
-    end = r"(?= For full|$)"
+    given = re.findall(r"(--[\w-]+) \(applied to rovernav (\w+)\)", m.group(1)) if m else []
+    if not given:
+        return None
+    flag, cmd = given[0]
+    takers = [f"rovernav {c}" for f, c in _suggested_flags(text) if f == flag]
+    note = ""
+    if takers:
+        who = takers[0] if len(takers) == 1 else ", ".join(takers[:-1]) + " and " + takers[-1]
+        note = f"{who} {'does' if len(takers) == 1 else 'do'}; "
+    return f"rovernav {cmd} takes no {flag} ({note}see rovernav {cmd} --help)"
+
+
+def _unrecognized(text: str, command: str | None) -> str | None:
+    """ "Unrecognized option --jsn (did you mean --json?)" with this command's nearest flag,
+    and "unknown command 'trian' (commands: ...)"."""
     m = re.search(
         r"Unrecognized options: (.*?)(?= Perhaps you meant| Available subcommands| For full|$)"
-        rf"(?: Perhaps you meant:(.*?){end}| Available subcommands: (.*?){end})?",
+        r"(?: Available subcommands: (.*?)(?= For full|$))?",
         text,
     )
-    if m:
-        given = [o for o in m.group(1).split(", ") if o]
-        if m.group(3):  # the first word is no command
-            return f"unknown command {given[0]!r} (commands: {m.group(3).strip()})"
-        said = f"Unrecognized option{'s' if len(given) > 1 else ''} {', '.join(given)}"
-        near = [f for f, c in _suggested_flags(m.group(2) or "") if c == command]
-        return said + (f" (did you mean {near[0]}?)" if near else "")
-    return None
+    if not m:
+        return None
+    given = [o for o in m.group(1).split(", ") if o]
+    if m.group(2):  # the first word is no command
+        return f"unknown command {given[0]!r} (commands: {m.group(2).strip()})"
+    said = f"Unrecognized option{'s' if len(given) > 1 else ''} {', '.join(given)}"
+    near = [f for f, c in _suggested_flags(text) if c == command]
+    return said + (f" (did you mean {near[0]}?)" if near else "")
 
 
-def _suggested_flags(block: str) -> list[tuple[str, str]]:
+def _suggested_flags(text: str) -> list[tuple[str, str]]:
     """(flag, command) pairs of tyro's "Perhaps you meant:" block, which lists near names
     of every subcommand, each entry ending "in rovernav CMD --help" (an entry that starts
     with no flag is the previous flag's, in another command), first seen first."""
-    import re
-
+    block = text.partition("Perhaps you meant:")[2].split(" For full helptext")[0]
     parts = re.split(r" in rovernav (\w+) --help", block)
     pairs, flag = [], None
     for chunk, cmd in zip(parts[0:-1:2], parts[1::2], strict=True):
@@ -922,46 +958,6 @@ def _suggested_flags(block: str) -> list[tuple[str, str]]:
         if flag and (flag, cmd) not in pairs:
             pairs.append((flag, cmd))
     return pairs
-
-
-#: tyro's names of the value types our options take, and how a message names them.
-_TYPE_WORDS = {"INT": "a whole number", "FLOAT": "a number", "PATH": "a path", "STR": "a string"}
-
-
-def _bad_typed_value(text: str) -> str | None:
-    """``--steps 1e5``: tyro's message ("Error parsing --steps: no type matching
-    {None}|INT could be instantiated from ['1e5']. Got errors: ...", cut mid-word by the
-    200 characters kept) becomes "--steps takes a whole number, got '1e5'"."""
-    import re
-
-    m = re.search(r"Error parsing (--[\w-]+): (.*)", text)
-    if not m:
-        return None
-    flag, rest = m.groups()
-    kind = re.search(r"\b(INT|FLOAT|PATH|STR)\b", rest)
-    if not kind:
-        if "invalid literal for int()" in rest:
-            kind_word = _TYPE_WORDS["INT"]
-        elif "could not convert string to float" in rest:
-            kind_word = _TYPE_WORDS["FLOAT"]
-        else:
-            return None
-    else:
-        kind_word = _TYPE_WORDS[kind.group(1)]
-    value = re.search(r"from \[(.*?)\]", rest) or re.search(r": ('[^']*')", rest)
-    if not value:
-        return f"{flag} takes {kind_word}"
-    got = value.group(1)
-    hint = ""
-    if kind_word == _TYPE_WORDS["INT"]:
-        try:
-            number = float(got.strip("'"))
-        except ValueError:
-            pass
-        else:
-            if number.is_integer():
-                hint = f" (write {int(number)})"
-    return f"{flag} takes {kind_word}, got {got}{hint}"
 
 
 def _silence_stdout() -> None:

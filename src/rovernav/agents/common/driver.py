@@ -146,12 +146,6 @@ def over_seeds(fn, seeds: int, max_devices: int | None = None, once: bool = Fals
     jitted by ``rovernav._compile.jit_once``."""
     mesh = seed_mesh(seeds, max_devices)
     jit = jit_once if once else jax.jit
-    if not shared:
-        vfn = jax.vmap(fn)
-        if mesh is None:
-            return jit(vfn)
-        spec = PartitionSpec("seeds")
-        return jit(jax.shard_map(vfn, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
 
     @wraps(fn)
     def call(*args):
