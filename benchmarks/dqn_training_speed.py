@@ -9,6 +9,12 @@ on both sides and the timed part comes after it (and after compilation).
 More rovernav lines show what the design is for: several seeds vmapped in one call, each
 seed still at one gradient step per env step (the figure is env steps of all seeds).
 
+``--ratio default`` compares at the update ratio a user trains with instead: rovernav's
+default DQN (16 envs a seed, 2 gradient steps per vector step, so one update per 8 env
+steps) against SB3 at that ratio two ways, 16 envs in its ``DummyVecEnv`` with
+``gradient_steps=2`` (``sb3_dqn_16_envs``) and one env with ``train_freq=8``
+(``sb3_dqn_1_env``); the ratios are to the faster of the two.
+
 Run: ``.venv/bin/python benchmarks/dqn_training_speed.py``
 """
 
@@ -28,16 +34,22 @@ from rovernav.envs.mars import MarsEnv
 HIDDEN = (128, 128)
 
 
-def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1, compute_dtype: str = "float32"):
-    """rovernav's side of the comparison: DQN on Mars 10x10, one env, ``gradient_steps``
-    per env step, batch 128, chunks of ``steps`` env steps (also used by
-    ``dqn_update_ceiling.py``); ``compute_dtype`` of the hidden layers' products."""
+def bench_agent(
+    steps: int,
+    hidden=HIDDEN,
+    gradient_steps: int = 1,
+    compute_dtype: str = "float32",
+    num_envs: int = 1,
+):
+    """rovernav's side of the comparison: DQN on Mars 10x10, ``num_envs`` envs,
+    ``gradient_steps`` per vector step, batch 128, chunks of ``steps`` env steps (also used
+    by ``dqn_update_ceiling.py``); ``compute_dtype`` of the hidden layers' products."""
     env = MarsEnv(10, 10)
     p = env.default_params
     p = p.replace(bank=env.make_bank(jax.random.PRNGKey(0), 4096, p))
     cfg = DQNConfig(
         variant="dqn",
-        num_envs=1,
+        num_envs=num_envs,
         train_freq=1,
         gradient_steps=gradient_steps,
         batch_size=128,
@@ -51,9 +63,10 @@ def bench_agent(steps: int, hidden=HIDDEN, gradient_steps: int = 1, compute_dtyp
 
 
 def rovernav_steps_per_s(
-    steps: int, seeds: int, hidden=HIDDEN, compute_dtype: str = "float32"
+    steps: int, seeds: int, hidden=HIDDEN, compute_dtype: str = "float32", ratio: str = "one"
 ) -> float:
-    agent = bench_agent(steps, hidden, compute_dtype=compute_dtype)
+    layout = {} if ratio == "one" else {"num_envs": 16, "gradient_steps": 2}
+    agent = bench_agent(steps, hidden, compute_dtype=compute_dtype, **layout)
     # As the driver runs seeds: vmapped, and split over one CPU device per core.
     init = over_seeds(agent.init, seeds)
     chunk = over_seeds(agent.train_chunk, seeds)
@@ -66,24 +79,30 @@ def rovernav_steps_per_s(
     return seeds * steps / (time.perf_counter() - t)
 
 
-def sb3_steps_per_s(steps: int, hidden=HIDDEN) -> float:
+def sb3_steps_per_s(
+    steps: int, hidden=HIDDEN, n_envs: int = 1, train_freq: int = 1, gradient_steps: int = 1
+) -> float:
+    """SB3's DQN on ``rovernav/Mars-10x10-v0`` through the adapter; ``train_freq`` counts
+    vector steps of ``n_envs`` envs, as in SB3."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import DQN
+    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import Logger
 
     import rovernav  # noqa: F401
 
     torch.set_num_threads(2)
-    env = gym.make("rovernav/Mars-10x10-v0")
+    env_id = "rovernav/Mars-10x10-v0"
+    env = gym.make(env_id) if n_envs == 1 else make_vec_env(env_id, n_envs=n_envs, seed=0)
     model = DQN(
         "MultiInputPolicy",
         env,
         learning_starts=1_000,
         buffer_size=100_000,
         batch_size=128,
-        train_freq=1,
-        gradient_steps=1,
+        train_freq=train_freq,
+        gradient_steps=gradient_steps,
         learning_rate=1e-3,
         gamma=0.98,
         policy_kwargs={"net_arch": list(hidden)},
@@ -110,20 +129,38 @@ def main():
         default=list(COMPUTE_DTYPES),
         help="precisions of rovernav's hidden-layer products, a row each (SB3: float32)",
     )
+    ap.add_argument(
+        "--ratio",
+        choices=("one", "default"),
+        default="one",
+        help="one gradient step per env step, or the default DQN's one per 8 env steps",
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     hidden = tuple(a.hidden)
-    sb3 = sb3_steps_per_s(a.steps, hidden)
-    rows = {"sb3_dqn": sb3}
+    if a.ratio == "one":
+        rows = {"sb3_dqn": sb3_steps_per_s(a.steps, hidden)}
+        peer = "sb3_dqn"
+    else:
+        # SB3 steps 8x more env steps per update here; time it over as many updates.
+        n = a.steps * 8
+        rows = {
+            "sb3_dqn_16_envs": sb3_steps_per_s(n, hidden, n_envs=16, gradient_steps=2),
+            "sb3_dqn_1_env": sb3_steps_per_s(n, hidden, train_freq=8),
+        }
+        peer = max(rows, key=rows.get)
     for dtype in a.compute_dtype:
         tag = "" if dtype == "float32" else f"_{dtype}"
         for s in a.seeds:
-            n = max(1_000, a.steps * 4 // s)
+            n = max(1_000, a.steps * 4 // s) * (1 if a.ratio == "one" else 8)
+            if a.ratio == "default":
+                n = -(-n // 16) * 16  # whole vector steps
             name = f"rovernav_dqn{tag}_{s}_seed{'s' if s > 1 else ''}"
-            rows[name] = rovernav_steps_per_s(n, s, hidden, dtype)
-    report(rows, "sb3_dqn", "env steps/s", a.json)
+            rows[name] = rovernav_steps_per_s(n, s, hidden, dtype, a.ratio)
+    report(rows, peer, "env steps/s", a.json)
     if not a.json:
-        print(f"one gradient step (batch 128, MLP {hidden}) per env step; jax {jax.__version__}")
+        what = "per env step" if a.ratio == "one" else "per 8 env steps (16 envs, 2 a vector step)"
+        print(f"one gradient step (batch 128, MLP {hidden}) {what}; jax {jax.__version__}")
 
 
 if __name__ == "__main__":
