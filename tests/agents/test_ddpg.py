@@ -351,8 +351,8 @@ LEARNING_TASK = dict(
 #: option's budget as the plain one's. Not the mirror and 4-step targets together: on this
 #: short task 4 of 8 seeds fell short that way (AMD EPYC, 96,000 steps), against 0 of 8 for
 #: each option alone. The advantage critic (``critic_form="advantage"``), tried for the
-#: study and dropped (README), keeps only its by-hand test below: its learning run here was
-#: the suite's longest test (55-82 s of a worker).
+#: study and dropped (``docs/results.md``), keeps only its by-hand test below: its learning
+#: run here was the suite's longest test (55-82 s of a worker).
 #: The budget cannot be halved, and it holds for most seeds, not all: 16 seeds, AMD EPYC,
 #: 2026-12-20, at 48,000 steps 2 fell short with the mirror and 3 with 4-step targets; at
 #: 96,000 steps 2 with 4-step targets (seeds that never meet a target: ``agents/ddpg.py``,

@@ -1,7 +1,7 @@
 """The replay buffer is read and written in place inside the jitted training loop.
 
 XLA copies a loop-carried buffer when it cannot update it in place; a 100,000-transition
-buffer copied every step made one DDPG seed 3.4x slower (README, Speed). This checks the
+buffer copied every step made one DDPG seed 3.4x slower (`docs/speed.md`). This checks the
 compiled training chunk: no copy of a buffer-sized array inside any loop body (copies in
 the entry computation happen once per chunk and are allowed).
 """

@@ -21,7 +21,7 @@ reading (``side_min_range = 0``); ``side_min_range = 0.05`` is the authors' rule
 obstacle layout (theirs is not public) was drawn with the default; with the authors' rule
 Villela-Braitenberg and IPC-Braitenberg both collide on the four test targets with an
 obstacle in the way (178, 135, 45 and 270 degrees) and reach the other four in the same
-times (README, design notes).
+times (`docs/design-notes.md`).
 
 Sensor order (``sim.sensors``): 0 back-left, 1 left, 2 front-left, 3 front, 4 front-right,
 5 right, 6 back-right, 7 back.

@@ -64,7 +64,7 @@ class MLP(nn.Module):
     biases, activations and the head stay float32; the hidden layers' products (forward
     and backward) take bfloat16 operands and accumulate in float32. On CPUs with AMX or
     AVX512-BF16 units that runs those products several times faster; elsewhere it may be
-    slower. Measured figures: README, Speed. The parameter tree is the same either way.
+    slower. Measured figures: `docs/speed.md`. The parameter tree is the same either way.
     """
 
     hidden: Sequence[int]
