@@ -69,6 +69,28 @@ def test_learns_a_small_mars_task(variant, density, floor, dtype):
     assert learned["collision_rate"] < 0.2, learned
 
 
+def test_plain_dqn_reaches_goals_in_sight_on_a_10x10_map():
+    """Goals 1-3 steps away, which the rover's window shows: plain DQN must reach nearly all
+    of them on their shortest paths. This needs ``goal_input``'s window-scaled offset: with
+    the offset over the map size alone (one cell = 0.1 of input) the same run reached 42 %
+    and 34 % (SPL 0.29 and 0.26; 2-core AMD EPYC Zen 4), now 100 % (SPL 1.00)."""
+    env = MarsEnv(10, 10)
+    params = env.make_params(min_goal_dist=1, max_goal_dist=3)
+    cfg = DQNConfig(
+        variant="dqn",
+        total_steps=20_000,
+        chunk_steps=10_000,
+        num_envs=8,
+        learning_starts=500,
+        hidden=(64, 64),
+        scene_bank=0,
+    )
+    agent, ts = _train(cfg, env, params, seeds=2)
+    for seed in range(2):
+        learned = _greedy(agent, env, params, ts, seed=seed)
+        assert learned["success_rate"] > 0.9 and learned["spl"] > 0.9, (seed, learned)
+
+
 def test_resume_is_exact(tmp_path):
     rc = dict(
         env_id="rovernav/Mars-10x10-v0",

@@ -61,9 +61,16 @@ def test_flatten_goal():
     flat = FlattenGoal(env)
     p = env.default_params
     obs, s = flat.reset(jax.random.PRNGKey(0), p)
-    assert obs.shape == flat.observation_space(p).shape == (52,)
-    rel = (np.asarray(s.goal) - np.asarray(s.pos)) / np.array([10, 20])
-    np.testing.assert_allclose(obs[-2:], rel, rtol=1e-6)
+    # 25 occupancy + 25 trail bits, the offset over the map size, the offset in the window.
+    assert obs.shape == flat.observation_space(p).shape == (54,)
+    d = np.asarray(s.goal) - np.asarray(s.pos)
+    np.testing.assert_allclose(obs[-4:-2], d / np.array([10, 20]), rtol=1e-6)
+    np.testing.assert_allclose(obs[-2:], np.clip(d, -2, 2) / 2, rtol=1e-6)
+    # By hand: a goal 1 row down and 7 columns left of the rover, on an empty map.
+    state = env.state_from_map(np.zeros((10, 20), bool), (4, 9), (5, 2))
+    x = np.asarray(env.goal_input(env.get_obs(state, p)))
+    np.testing.assert_allclose(x[-4:], [0.1, -0.35, 0.5, -1.0], rtol=1e-6)
+    assert x[:25].sum() == 0 and x.min() >= -1 and x.max() <= 1
 
 
 @pytest.mark.parametrize("env_id", list(ENV_SPECS))

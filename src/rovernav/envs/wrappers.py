@@ -173,9 +173,7 @@ class FlattenGoal(Wrapper):
         return self._flat(obs), s, r, term, trunc, info
 
     def observation_space(self, params):
-        spaces = self.env.observation_space(params).spaces
-        n = spaces["observation"].shape[0] + spaces["desired_goal"].shape[0]
-        return Box(-1.0, 1.0, (n,), jnp.float32)
+        return Box(-1.0, 1.0, (self.env.goal_input_size,), jnp.float32)
 
     def mirror(self, params):
         return None  # the inner env's map is for its dict observations

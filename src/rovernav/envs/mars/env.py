@@ -27,8 +27,15 @@ Observation Space
     * ``achieved_goal``: float32 ``(2,)``, the rover's cell (row, col), in ``[0, (H-1, W-1)]``.
     * ``desired_goal``: float32 ``(2,)``, the goal cell (row, col).
 
-    ``rovernav.envs.wrappers.FlattenGoal`` turns it into one vector
-    ``[window, (goal - rover) / (H, W)]``; learners use the same function.
+    ``rovernav.envs.wrappers.FlattenGoal`` turns it into one vector (``goal_input``, which
+    learners use too): ``[window, d / (H, W), clip(d, -r, r) / r]`` with ``d = goal -
+    rover`` in cells and ``r`` the window's radius. The goal offset comes twice: scaled by
+    the map size (REFERENCE.md's choice; the far goal's direction) and clipped to the window
+    and scaled by its radius (a goal in sight, cell by cell). With the map-size scale alone
+    a goal one cell away moved the network's input by 1 / H (0.05 on 20x20), beside 0/1
+    window bits, and DQN without hindsight barely learned to use it: plain DQN on 10x10
+    with goals 1-3 steps away, 2 seeds, 100,000 steps, reached 80.5 % of them with SPL
+    0.675; with the window-scaled offset as well 99.9 % with SPL 0.999 (docs/results.md).
 
 Rewards
     Sparse, the HER convention: 0 on reaching the goal, -1 on every other step, and -50 on
@@ -392,10 +399,18 @@ class MarsEnv(Env[MarsState, MarsParams]):
         return ((bits >> self._center_bit) & 1) == 1
 
     # -- goal interface (HER) ---------------------------------------------------------
+    @property
+    def goal_input_size(self) -> int:
+        """Length of ``goal_input``: the windows, then the goal offset at two scales."""
+        return self.obs_size + 4
+
     def goal_input(self, obs: dict) -> jax.Array:
-        """The flat float32 network input ``[window, (desired - achieved) / (H, W)]``."""
-        rel = (obs["desired_goal"] - obs["achieved_goal"]) / self._scale
-        return jnp.concatenate([obs["observation"].astype(jnp.float32), rel], axis=-1)
+        """The flat float32 network input ``[window, d / (H, W), clip(d, -r, r) / r]``,
+        ``d = desired - achieved`` in cells, ``r`` the window radius (module docstring)."""
+        d = obs["desired_goal"] - obs["achieved_goal"]
+        near = jnp.clip(d, -self.r, self.r) / max(self.r, 1)
+        win = obs["observation"].astype(jnp.float32)
+        return jnp.concatenate([win, d / self._scale, near], axis=-1)
 
     def compute_reward(self, achieved_goal, desired_goal, collision=None, params=None):
         """Vectorised sparse reward for (achieved, desired) pairs, last axis = (row, col)."""
