@@ -21,19 +21,24 @@ def _train(cfg, env, params, seeds=2):
     return agent, ts
 
 
-def small_mars_task(variant, density, **config):
-    """A 6x6 field and a 40k-step DQN config that learns it in ~10 s (one seed)."""
-    env = MarsEnv(6, 6)
-    params = env.make_params(density=density, min_goal_dist=3, max_goal_dist=12)
+def small_mars_task(variant, density, size=6, goal_dist=(3, 12), **config):
+    """A 6x6 field and a 40k-step DQN config that learns it in ~10 s (one seed); ``size``,
+    ``goal_dist`` (min, max) and ``config`` change the field and the config."""
+    env = MarsEnv(size, size)
+    params = env.make_params(
+        density=density, min_goal_dist=goal_dist[0], max_goal_dist=goal_dist[1]
+    )
     cfg = DQNConfig(
-        variant=variant,
-        total_steps=40_000,
-        chunk_steps=20_000,
-        num_envs=8,
-        learning_starts=500,
-        hidden=(64, 64),
-        scene_bank=0,
-        **config,
+        **{
+            "variant": variant,
+            "total_steps": 40_000,
+            "chunk_steps": 20_000,
+            "num_envs": 8,
+            "learning_starts": 500,
+            "hidden": (64, 64),
+            "scene_bank": 0,
+        }
+        | config
     )
     return env, params, cfg
 
@@ -74,16 +79,8 @@ def test_plain_dqn_reaches_goals_in_sight_on_a_10x10_map():
     of them on their shortest paths. This needs ``goal_input``'s window-scaled offset: with
     the offset over the map size alone (one cell = 0.1 of input) the same run reached 42 %
     and 34 % (SPL 0.29 and 0.26; 2-core AMD EPYC Zen 4), now 100 % (SPL 1.00)."""
-    env = MarsEnv(10, 10)
-    params = env.make_params(min_goal_dist=1, max_goal_dist=3)
-    cfg = DQNConfig(
-        variant="dqn",
-        total_steps=20_000,
-        chunk_steps=10_000,
-        num_envs=8,
-        learning_starts=500,
-        hidden=(64, 64),
-        scene_bank=0,
+    env, params, cfg = small_mars_task(
+        "dqn", 0.25, size=10, goal_dist=(1, 3), total_steps=20_000, chunk_steps=10_000
     )
     agent, ts = _train(cfg, env, params, seeds=2)
     for seed in range(2):
