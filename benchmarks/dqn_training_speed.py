@@ -32,6 +32,11 @@ from rovernav.agents.dqn import DQNConfig, make_train
 from rovernav.envs.mars import MarsEnv
 
 HIDDEN = (128, 128)
+#: rovernav's layout per ``--ratio``: envs per seed and gradient steps per vector step.
+LAYOUTS = {
+    "one": {"num_envs": 1, "gradient_steps": 1},
+    "default": {"num_envs": 16, "gradient_steps": 2},
+}
 
 
 def bench_agent(
@@ -65,8 +70,7 @@ def bench_agent(
 def rovernav_steps_per_s(
     steps: int, seeds: int, hidden=HIDDEN, compute_dtype: str = "float32", ratio: str = "one"
 ) -> float:
-    layout = {} if ratio == "one" else {"num_envs": 16, "gradient_steps": 2}
-    agent = bench_agent(steps, hidden, compute_dtype=compute_dtype, **layout)
+    agent = bench_agent(steps, hidden, compute_dtype=compute_dtype, **LAYOUTS[ratio])
     # As the driver runs seeds: vmapped, and split over one CPU device per core.
     init = over_seeds(agent.init, seeds)
     chunk = over_seeds(agent.train_chunk, seeds)
@@ -152,9 +156,11 @@ def main():
     for dtype in a.compute_dtype:
         tag = "" if dtype == "float32" else f"_{dtype}"
         for s in a.seeds:
-            n = max(1_000, a.steps * 4 // s) * (1 if a.ratio == "one" else 8)
-            if a.ratio == "default":
-                n = -(-n // 16) * 16  # whole vector steps
+            layout = LAYOUTS[a.ratio]
+            # As many updates as at one per env step, in whole vector steps.
+            per_update = layout["num_envs"] // layout["gradient_steps"]
+            n = -(-max(1_000, a.steps * 4 // s) * per_update // layout["num_envs"])
+            n *= layout["num_envs"]
             name = f"rovernav_dqn{tag}_{s}_seed{'s' if s > 1 else ''}"
             rows[name] = rovernav_steps_per_s(n, s, hidden, dtype, a.ratio)
     report(rows, peer, "env steps/s", a.json)
