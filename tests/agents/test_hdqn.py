@@ -53,9 +53,11 @@ def test_high_level_goal_relabel_by_hand():
     action = ag.hindsight_action(start, jnp.array([1, 0, 0, 1, 0]), end["achieved_goal"])
     np.testing.assert_array_equal(action, [1, 0, 0, 1, 0])
     obs, ret, term, nobs, act = ag.relabel_hi(b, cell, jnp.ones(5, bool), action)
-    # Rewards -1, -1, then 0 on reaching: -1 - G; not reached: -(1 + G + G^2);
+    # The env's rewards: -1 a step, +10 on the step that visits a goal, -50 on a collision.
+    # Reached on the third step: -1 - G + 10 G^2; not reached: -(1 + G + G^2);
     # collision on the third step: -1 - G - 50 G^2.
-    reach, miss = -1 - G, -(1 + G + G**2)
+    assert ag.env_params.reward_goal == 10.0 and ag.env_params.reward_step == -1.0
+    reach, miss = -1 - G + 10 * G**2, -(1 + G + G**2)
     np.testing.assert_allclose(ret, [reach, miss, -1 - G - 50 * G**2, reach, reach], rtol=1e-6)
     # Only the one-goal tasks that were finished, and the collision, end.
     np.testing.assert_array_equal(term, [True, False, True, False, False])

@@ -54,6 +54,22 @@ def test_goals_in_any_order_success_only_when_all_visited(env):
     assert int(info["goals_visited"]) == 3
 
 
+def test_goal_visit_reward_and_the_relabelling_reward_by_hand(env):
+    # The task pays +10 for a new goal; compute_reward, what HER and the low level relabel
+    # with, keeps the single-goal 0 / -1 / -50 (reward_reach, reward_step, collision).
+    p = env.default_params
+    assert (p.reward_goal, p.reward_reach, p.reward_step) == (10.0, 0.0, -1.0)
+    s = env.state_from_map(hand_map(), (2, 0), [(2, 1), (0, 0), (4, 4)])
+    _, s, r, *_ = env.step(None, s, RIGHT, p)
+    assert float(r) == 10.0
+    ach = jnp.array([[2.0, 1.0], [2.0, 1.0], [2.0, 1.0]])
+    des = jnp.array([[2.0, 1.0], [0.0, 0.0], [2.0, 1.0]])
+    r = env.compute_reward(ach, des, jnp.array([False, False, True]), p)
+    np.testing.assert_array_equal(r, [0.0, -1.0, -50.0])
+    r = env.compute_reward(ach, des, None, p.replace(reward_reach=3.0, reward_goal=-7.0))
+    np.testing.assert_array_equal(r, [3.0, -1.0, 3.0])
+
+
 def test_revisit_pays_step_reward_collision_and_timeout(env):
     p = env.default_params.replace(max_steps=4)
     s = env.state_from_map(hand_map(), (2, 0), [(2, 1), (0, 0), (4, 4)])

@@ -20,9 +20,26 @@ Observation Space
     * ``goals``: float32 ``(K, 2)``, every goal cell; ``visited``: uint8 ``(K,)``.
 
 Rewards
-    0 on a step that visits a new goal, -1 on any other step, -50 on a collision (as
-    ``MarsEnv``, which explains the -50). ``compute_reward(achieved, desired)`` is the
-    single-goal sparse reward, the form HER relabels with.
+    +10 on a step that visits a new goal (``reward_goal``), -1 on any other step, -50 on a
+    collision (as ``MarsEnv``, which explains the -50): the task's own reward, what the
+    hierarchical agents' high level learns from. ``compute_reward(achieved, desired)`` is
+    the single-goal sparse reward, 0 on reaching (``reward_reach``, REFERENCE.md's HER
+    convention), -1 otherwise, -50 on a collision: the form HER relabels with and the
+    low level's intrinsic reward. A flat DQN-HER learns from it alone, so it does not see
+    ``reward_goal``.
+
+    Why a goal visit is worth +10 and not 0 (the paper does not give its multi-goal
+    reward): with 0 it differs from a step by 1, and every state of a run that has not yet
+    finished a whole tour is worth about ``-1 / (1 - gamma) = -50``, so a high level
+    without hindsight learns nothing until it completes all K goals by chance. Measured
+    (2 seeds, the study's budgets: 300k steps on 10x10, 200k on 20x20 and 20x30; greedy
+    success on 1,000 fresh scenes; ``rovernav train rovernav/Mars-SIZE-MultiGoal-v0 AGENT
+    --seeds 2 --steps N --env-set reward_goal=X``, AMD EPYC, 2026-12-21), X = 0 / 10:
+    H-DQN 10x10 92.9 / 92.4 %, 20x20 30.3 / 65.1 %, 20x30 3.6 / 55.1 %; GDH-DQN, whose
+    high level has hindsight, 91.0 / 91.5 %, 73.6 / 74.3 %, 65.5 / 67.3 %. On 20x20 X = 25
+    and 50 gave H-DQN 67.9 and 67.0 % (with ``reward_reach`` = X as well; with both at 10,
+    69.4 %; ``reward_reach=10`` alone 35.8 %). ``--env-set reward_goal=0`` gives the old
+    task.
 
 Starting State
     A uniform free cell; the K goals are distinct free cells whose BFS path length from the
@@ -69,8 +86,9 @@ class MultiParams:
     max_goal_dist: int = 20  # maximum BFS path length start -> each goal (steps)
     max_steps: int = 60  # time limit (steps); K * (H + W) by default
     reward_step: float = -1.0  # reward of a step that neither collides nor visits a new goal
-    reward_goal: float = 0.0  # reward of a step that visits a new goal
+    reward_goal: float = 10.0  # reward of a step that visits a new goal (see Rewards)
     reward_collision: float = -50.0  # reward of a step into an obstacle or off the map
+    reward_reach: float = 0.0  # compute_reward's reward for reaching a (relabelled) goal
     bank: Any = None  # MultiSceneBank or None: reset draws from it instead of generating
 
 
@@ -157,6 +175,17 @@ class MarsMultiEnv(MarsEnv):
                 f"{self.height}x{self.width} map: need {self.n_goals + 1} for a start and "
                 f"{self.n_goals} goals"
             )
+
+    def compute_reward(self, achieved_goal, desired_goal, collision=None, params=None):
+        """The single-goal sparse reward for (achieved, desired) pairs: ``reward_reach`` (0)
+        on reaching, ``reward_step`` otherwise, ``reward_collision`` on a collision: what
+        HER relabels with and the hierarchical agents' low level learns from (Rewards)."""
+        params = self.default_params if params is None else params
+        reached = self.goal_reached(achieved_goal, desired_goal)
+        r = jnp.where(reached, params.reward_reach, params.reward_step)
+        if collision is not None:
+            r = jnp.where(jnp.asarray(collision), params.reward_collision, r)
+        return r.astype(jnp.float32)
 
     def observation_space(self, params) -> Dict:
         hi = np.array([self.height - 1, self.width - 1], np.float32)
