@@ -416,10 +416,14 @@ class MarsEnv(Env[MarsState, MarsParams]):
         """Vectorised sparse reward for (achieved, desired) pairs, last axis = (row, col)."""
         params = self.default_params if params is None else params
         success = self.goal_reached(achieved_goal, desired_goal)
-        r = jnp.where(success, params.reward_goal, params.reward_step)
+        r = jnp.where(success, self.reach_reward(params), params.reward_step)
         if collision is not None:
             r = jnp.where(jnp.asarray(collision), params.reward_collision, r)
         return r.astype(jnp.float32)
+
+    def reach_reward(self, params):
+        """``compute_reward``'s reward for reaching the goal: the episode's own goal reward."""
+        return params.reward_goal
 
     def goal_reached(self, achieved_goal, desired_goal) -> jax.Array:
         return jnp.all(jnp.asarray(achieved_goal) == jnp.asarray(desired_goal), axis=-1)

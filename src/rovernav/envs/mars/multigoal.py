@@ -176,16 +176,11 @@ class MarsMultiEnv(MarsEnv):
                 f"{self.n_goals} goals"
             )
 
-    def compute_reward(self, achieved_goal, desired_goal, collision=None, params=None):
-        """The single-goal sparse reward for (achieved, desired) pairs: ``reward_reach`` (0)
-        on reaching, ``reward_step`` otherwise, ``reward_collision`` on a collision: what
-        HER relabels with and the hierarchical agents' low level learns from (Rewards)."""
-        params = self.default_params if params is None else params
-        reached = self.goal_reached(achieved_goal, desired_goal)
-        r = jnp.where(reached, params.reward_reach, params.reward_step)
-        if collision is not None:
-            r = jnp.where(jnp.asarray(collision), params.reward_collision, r)
-        return r.astype(jnp.float32)
+    def reach_reward(self, params):
+        """``compute_reward``'s reward for reaching a (relabelled) goal: ``reward_reach``
+        (0), not the task's ``reward_goal``; what HER relabels with and the hierarchical
+        agents' low level learns from (Rewards)."""
+        return params.reward_reach
 
     def observation_space(self, params) -> Dict:
         hi = np.array([self.height - 1, self.width - 1], np.float32)
