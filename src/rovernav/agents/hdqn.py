@@ -574,8 +574,9 @@ class HDQN:
         ``cell`` is the end cell of this option or of a later one in the same episode;
         ``action`` the hindsight action on the stored goal set (``hindsight_action``).
         Returns ``obs, ret, term, nobs, action``: reward and termination recomputed (-1
-        per step, the env's ``reward_goal`` (+10) on the step that visits a goal, -50 on a
-        collision) and the action re-indexed where the relabelled goal set moves it.
+        per step, the env's ``reward_goal``, +10 by default, on the step that visits a
+        goal, -50 on a collision) and the action re-indexed where the relabelled goal set
+        moves it.
 
         * The option ended on ``cell`` (or its action is a lattice node): the goal set is
           ``cell`` alone (slot 0; the other slots visited), reached if it ended there.
