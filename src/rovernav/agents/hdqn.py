@@ -156,8 +156,18 @@ class HDQNConfig(ChunkedBudget):
     option_steps: int = 0
     """Low-level step budget for a task goal (0: H + W, the single-goal episode limit).
     GDH-DQN on 10x10: H + W 87.0 %, (H + W) // 2 85.1 %, 5 steps 61.1 %."""
-    waypoint_steps: int = 6
-    """Low-level step budget for a lattice node."""
+    waypoint_steps: int = 8
+    """Low-level step budget for a lattice node (H-DQN; GDH-DQN offers none): twice the
+    longest hop to a node (``2 * waypoint_spacing`` moves to a diagonal one), so the low
+    level has room to go around an obstacle cell on the way.
+
+    Measured (H-DQN, the study's budgets: 300k steps on 10x10, 200k on 20x20 and 20x30;
+    ``rovernav train rovernav/Mars-SIZE-MultiGoal-v0 h-dqn --seeds 10 --steps N --set
+    waypoint_steps=X``, AMD EPYC, 2026-12-22), X = 6 (``reproduce gdh-dqn``'s run
+    ``results/s32/gdh7``) / 8: highest training success 98.5 / 98.9, 81.3 / 81.8 and
+    70.7 / 75.9 %; average 73.1 / 73.8, 35.4 / 34.4, 19.2 / 23.5 %; greedy success 92.8 /
+    92.5, 67.8 / 66.9, 55.5 / 58.3 %. On 20x30 with 2 seeds, X = 4 / 6 / 8: highest
+    76.5 / 67.5 / 79.0 %, greedy 62.6 / 55.1 / 63.8 %."""
     chunk_steps: int = 20_000
     """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
     scene_bank: int = 16_384
