@@ -157,9 +157,10 @@ class HDQNConfig(ChunkedBudget):
     """Low-level step budget for a task goal (0: H + W, the single-goal episode limit).
     GDH-DQN on 10x10: H + W 87.0 %, (H + W) // 2 85.1 %, 5 steps 61.1 %."""
     waypoint_steps: int = 8
-    """Low-level step budget for a lattice node (H-DQN; GDH-DQN offers none): twice the
-    longest hop to a node (``2 * waypoint_spacing`` moves to a diagonal one), so the low
-    level has room to go around an obstacle cell on the way.
+    """Low-level step budget for a lattice node (H-DQN; GDH-DQN offers none). At the
+    default spacing of 2 a diagonal node is 4 moves away, so 8 is twice the longest hop:
+    room for the low level to go around an obstacle cell on the way (it does not follow
+    ``waypoint_spacing``; set both).
 
     Measured (H-DQN, the study's budgets: 300k steps on 10x10, 200k on 20x20 and 20x30;
     ``rovernav train rovernav/Mars-SIZE-MultiGoal-v0 h-dqn --seeds 10 --steps N --set
