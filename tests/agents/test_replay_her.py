@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from rovernav.agents.common import replay
 from rovernav.agents.dqn import DQNConfig, make_train
@@ -101,8 +102,8 @@ def test_her_relabelled_goal_reward_and_done_by_hand():
     agent, buf, achieved = _corridor_episode(10**6)
     assert achieved == [(0, 1), (0, 2), (0, 1)]
     for k in range(30):
-        o, act, rew, term, no = agent._batch(buf, jax.random.PRNGKey(k))
-        o, act, rew, term, no = jax.device_get((o, act, rew, term, no))
+        o, act, rew, disc, no = agent._batch(buf, jax.random.PRNGKey(k))
+        o, act, rew, disc, no = jax.device_get((o, act, rew, disc, no))
         for i in range(len(rew)):
             g = tuple(int(v) for v in o["desired_goal"][i])
             ach_next = tuple(int(v) for v in no["achieved_goal"][i])
@@ -112,7 +113,7 @@ def test_her_relabelled_goal_reward_and_done_by_hand():
             assert no["desired_goal"][i].tolist() == list(g)
             hit = ach_next == g
             assert rew[i] == (0.0 if hit else -1.0)
-            assert bool(term[i]) == hit
+            assert disc[i] == pytest.approx(0.0 if hit else agent.gamma)  # terminated if hit
 
 
 def test_her_ratio_may_be_a_fraction():
@@ -135,7 +136,7 @@ def test_plain_dqn_batch_keeps_rewards():
     step = jax.jit(agent._env_step)
     for _ in range(5):
         ts, _ = step(ts, 1.0)
-    o, a, r, term, no = jax.jit(agent._batch)(ts.buffer, jax.random.PRNGKey(1))
+    o, a, r, disc, no = jax.jit(agent._batch)(ts.buffer, jax.random.PRNGKey(1))
     # Sparse rewards only: -1, 0 or the collision penalty.
     assert set(np.unique(np.asarray(r)).tolist()) <= {-1.0, 0.0, -50.0}
     np.testing.assert_array_equal(o["desired_goal"], no["desired_goal"])

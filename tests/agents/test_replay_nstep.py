@@ -3,6 +3,7 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from rovernav.agents.common import replay
 
@@ -75,3 +76,66 @@ def test_n_step_wraps_around_the_ring_and_stops_at_n():
     np.testing.assert_allclose(ret, [30.0 + 0.5 * 40.0])
     np.testing.assert_allclose(disc, [0.25])
     np.testing.assert_array_equal(last, [1])
+
+
+def test_dqn_n_step_batch_by_hand():
+    """DQN's batch with ``n_step = 3`` on a hand-filled replay: each sample's reward is the
+    discounted sum up to its episode's end (a termination or truncation) or the newest
+    row, its bootstrap weight gamma^(k + 1) (0 after a termination) and its next
+    observation the one after the last step summed."""
+    import jax
+
+    from rovernav.agents.dqn import DQNConfig, make_train
+    from rovernav.envs.position import PositionEnv
+
+    env = PositionEnv(continuous=False)
+    cfg = DQNConfig(num_envs=2, buffer_size=16, batch_size=16, gamma=0.5, n_step=3, hidden=(8,))
+    agent = make_train(cfg, env, env.default_params)
+    ts = agent.init(jax.random.PRNGKey(0))
+    buf = ts.buffer
+    rng = np.random.default_rng(0)
+    rewards = rng.uniform(-1, 0, (6, 2)).astype(np.float32)
+    term = np.zeros((6, 2), bool)
+    trunc = np.zeros((6, 2), bool)
+    term[2, 0] = True  # column 0: an episode terminates at step 2
+    trunc[1, 1] = True  # column 1: a time limit at step 1 (ends the sum, keeps the bootstrap)
+    nexts = rng.uniform(-1, 1, (6, 2, 12)).astype(np.float32)
+    for t in range(6):
+        tr = agent._transition(
+            jnp.asarray(rng.uniform(-1, 1, (2, 12)), jnp.float32),
+            jnp.asarray([t % 3, (t + 1) % 3], jnp.int32),
+            jnp.asarray(rewards[t]),
+            jnp.asarray(term[t]),
+            jnp.asarray(term[t] | trunc[t]),
+            jnp.zeros(2, bool),
+            jnp.asarray(nexts[t]),
+        )
+        buf = replay.add(buf, tr)
+    key = jax.random.PRNGKey(3)
+    o, a, ret, disc, no = (np.asarray(x) for x in agent._batch(buf, key))
+    k_idx = jax.random.split(key)[0]  # the batch's draw of indices (DQN._batch)
+    rows, cols = (np.asarray(x) for x in replay.sample_indices(buf, k_idx, cfg.batch_size))
+    assert len(set(zip(rows.tolist(), cols.tolist(), strict=True))) > 5  # a spread of samples
+    for i, (r, c) in enumerate(zip(rows, cols, strict=True)):
+        want, k = 0.0, r
+        for j in range(3):
+            k = r + j
+            want += 0.5**j * rewards[k, c]
+            if term[k, c] or trunc[k, c] or k == 5:
+                break
+        assert ret[i] == pytest.approx(want, rel=1e-6)
+        assert disc[i] == pytest.approx(0.0 if term[k, c] else 0.5 ** (k - r + 1))
+        np.testing.assert_array_equal(no[i], nexts[k, c])
+        assert a[i] == (r % 3 if c == 0 else (r + 1) % 3)
+
+
+def test_dqn_n_step_needs_the_plain_variant():
+    from rovernav.agents.common.config import ConfigError
+    from rovernav.agents.dqn import DQNConfig
+
+    for variant in ("her", "shape"):
+        with pytest.raises(ConfigError, match="n_step > 1 needs variant 'dqn'"):
+            DQNConfig(variant=variant, n_step=2).validate()
+    with pytest.raises(ConfigError, match="n_step"):
+        DQNConfig(n_step=0).validate()
+    DQNConfig(n_step=4).validate()

@@ -101,6 +101,14 @@ class DQNConfig(ChunkedBudget):
     """Environment steps per jitted chunk (one progress tick, metrics row, checkpoint)."""
     scene_bank: int = 32_768
     """Training scenes pre-generated per run (0: generate at every reset)."""
+    n_step: int = 1
+    """Stored transitions of reward summed before the target bootstraps (``replay.n_step``,
+    as DDPG's): ``y = r_t + ... + g^(n-1) r_{t+n-1} + g^n max_a Q'(s_{t+n}, a)``, cut
+    short at the episode's end or the newest transition stored (a termination drops the
+    bootstrap, a time limit keeps it); with ``action_repeat`` the steps are decisions and
+    ``g = gamma ** action_repeat``. Uncorrected for the exploration in the later steps (as
+    Rainbow). 1 is DQN's one-step target; only for variant 'dqn' (HER's relabelled goals
+    and the shaping potentials would change each reward summed)."""
     action_repeat: int = 1
     """Env steps each chosen action is held for (``wrappers.ActionRepeat``), in training
     and in the greedy policy; it must divide the env's step limit. The discount per
@@ -121,6 +129,7 @@ class DQNConfig(ChunkedBudget):
                 "chunk_steps",
                 "lr",
                 "action_repeat",
+                "n_step",
             ),
             nonnegative=("gradient_steps", "her_k", "scene_bank", "learning_starts"),
             unit=("eps_start", "eps_end", "exploration_fraction"),
@@ -128,6 +137,11 @@ class DQNConfig(ChunkedBudget):
         )
         check_replay(self)
         check_widths(self, "hidden")
+        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
+            raise ConfigError(f"n_step must be an integer, got {self.n_step!r}")
+        if self.n_step > 1 and self.variant != "dqn":
+            # HER's relabelled goals and the shaping potentials change every reward summed.
+            raise ConfigError(f"n_step > 1 needs variant 'dqn', not {self.variant!r}")
 
     @property
     def steps_per_block(self) -> int:
@@ -285,6 +299,10 @@ class DQN:
         b = replay.gather(buf, rows, cols)
         obs, nobs = b["obs"], b["next_obs"]
         reward, term = b["reward"], b["terminated"]
+        if cfg.n_step > 1:  # variant 'dqn' only (validate)
+            reward, discount, last = replay.n_step(buf, rows, cols, cfg.n_step, self.gamma)
+            nobs = jax.tree.map(lambda d: replay.take(d, last, cols), buf.data["next_obs"])
+            return obs, b["action"], reward, discount, nobs
         if cfg.variant == "her":
             goals, relabel = replay.her_goals(
                 buf, k_her, rows, cols, self.horizon, cfg.her_k / (cfg.her_k + 1)
@@ -299,7 +317,7 @@ class DQN:
             term = reached | b["collision"]
         elif cfg.variant == "shape":
             reward = reward + self.shaping(obs, nobs)
-        return obs, b["action"], reward, term, nobs
+        return obs, b["action"], reward, self.gamma * (1.0 - term.astype(jnp.float32)), nobs
 
     def shaping(self, obs, nobs) -> jax.Array:
         """Potential-based shaping term ``gamma * phi(s') - phi(s)``."""
@@ -310,7 +328,9 @@ class DQN:
 
         return self.gamma * phi(nobs) - phi(obs)
 
-    def loss(self, params, target_params, obs, action, reward, term, nobs):
+    def loss(self, params, target_params, obs, action, reward, discount, nobs):
+        """Huber loss of the TD error; ``discount`` is the bootstrap's weight per sample
+        (``gamma`` or 0 at a termination; ``gamma^n`` with n-step targets)."""
         cfg = self.cfg
         q_next_t = self.q_values(target_params, nobs)
         if cfg.double_dqn:
@@ -318,7 +338,7 @@ class DQN:
             q_next = jnp.take_along_axis(q_next_t, a_star[:, None], axis=-1)[:, 0]
         else:
             q_next = q_next_t.max(axis=-1)
-        target = reward + self.gamma * (1.0 - term.astype(jnp.float32)) * q_next
+        target = reward + discount * q_next
         q = jnp.take_along_axis(self.q_values(params, obs), action[:, None], axis=-1)[:, 0]
         return optax.huber_loss(q, jax.lax.stop_gradient(target)).mean()
 
