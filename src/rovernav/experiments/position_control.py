@@ -131,6 +131,19 @@ study's other settings, test targets 70 of 80 reached at 21.39 s per target agai
 against 3 of 10; greedy success on the training targets 84.1 % against 89.7 %. The free
 arena keeps the constant noise until a 10-seed run checks the decay there (4 seeds, measured
 after that run: ``agents/ddpg.py``).
+DQN's targets sum 3 decisions before they bootstrap, in both arenas (``FULL``, ``n_step
+= 3``, ``agents/dqn.py``): 1.2 s of rewards, discounted by 0.99^8 a decision, so a
+failure's -100 reaches the decisions that led to it in fewer backups (as DDPG's 4-step
+targets, there of 50 ms periods). Measured on 8 seeds (0-7), AMD EPYC, 2026-12-22, this
+study's other DQN settings (``rovernav train rovernav/KheperaPosition-Obstacles-v0
+dqn-khepera --seeds 8 --set <them> n_step=N``, then ``rovernav eval --run DIR``), test
+targets reached of 64 / TP1-TP3 tours of 8 / greedy success on the training targets: n =
+1 49 / 4 / 79.1 %, n = 2 56 / 8 / 82.9 %, **n = 3 59 / 8 / 89.9 %**, n = 4 56 / 7 / 89.9
+%, n = 5 53 / 5 / 89.3 %, n = 6 53 / 7 / 83.7 %. With n = 3 every seed reaches every
+target but 45 degrees (3 of 8 there), at 20.29 s per target reached against 19.84 s (its
+means now cover the obstructed runs it did not finish before). Free arena, the same 8
+seeds: 64 of 64 either way, 19.48 s per target against 19.59 s with n = 1, tours 8 of 8
+against 7 of 8, so both arenas take n = 3.
 The agents' own defaults (``rovernav train``) stay the authors' full settings.
 ``--quick`` runs 2 seeds for 16,000 steps (one gradient step per vector step: per 16 env
 steps for DDPG, 128 for the held DQN): the same code path in a few minutes, far too short
@@ -201,6 +214,7 @@ FULL: dict[str, dict[str, Any]] = {
         "double_dqn": True,
         "target_update_interval": 1_000,
         "batch_size": 128,
+        "n_step": 3,
     },
     "ddpg": {
         "actor_hidden": STUDY_NETS,
