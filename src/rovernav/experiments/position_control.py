@@ -123,14 +123,22 @@ against 54.9 %), 21.31 s per target reached against 20.54 s, the difference bein
 obstructed targets it now reaches (178 degrees: 3 of 4 seeds against none). In the free
 arena n = 4 was slower (mirror-symmetric networks: 19.39 s against 19.09 s; plain: 20.67
 s against 19.78 s), so that arena keeps one-step targets.
-In the obstacle arena DDPG's exploration noise decays (``ARENA_SETTINGS``, ``noise_final
-= 0.05``, ``noise_fraction = 0.75``: OU sigma 0.3 -> 0.05 over the first 75 % of the run;
-``agents/ddpg.py`` gives the sweep): measured on 10 seeds (0-9), AMD EPYC, 2026-12-21, this
-study's other settings, test targets 70 of 80 reached at 21.39 s per target against 60 of
-80 at 22.23 s with the authors' constant noise (``results/s25/base10``), TP1-TP3 tours 4
-against 3 of 10; greedy success on the training targets 84.1 % against 89.7 %. The free
-arena keeps the constant noise until a 10-seed run checks the decay there (4 seeds, measured
-after that run: ``agents/ddpg.py``).
+DDPG's exploration noise decays, in both arenas (``FULL``, ``noise_final = 0.05``,
+``noise_fraction = 0.75``: OU sigma 0.3 -> 0.05 over the first 75 % of the run;
+``agents/ddpg.py`` gives the sweep): measured on 10 seeds (0-9), AMD EPYC, 2026-12-21,
+this study's other settings, test targets 70 of 80 reached at 21.39 s per target against
+60 of 80 at 22.23 s with the authors' constant noise (``results/s25/base10``), TP1-TP3
+tours 4 against 3 of 10; greedy success on the training targets 84.1 % against 89.7 %.
+In the free arena, 10 seeds (0-9), AMD EPYC, 2026-12-22 (``rovernav train
+rovernav/KheperaPositionContinuous-v0 ddpg --seeds 10 --set <the study's free-arena
+settings> noise_final=F noise_fraction=0.75``, then ``rovernav eval --run DIR``): with F
+= 0.05 every seed reached all 8 test targets at 19.06-19.34 s a target (mean 19.15 s),
+against the constant noise's 21.10 s in ``results/s34/pc34`` (seed 6 at 32.3 s, seeds 0
+and 4 at 22.0 and 20.8 s); but 6 of 10 TP1-TP3 tours done against 9 (the four others
+time out on the way to TP3, which starts where training never does). F = 0.1: 80 of 80
+at 19.49 s (one seed 21.82 s), 6 tours; F = 0.15: 72 of 80 (seed 5 reached none), 5
+tours. The study takes F = 0.05 in both arenas: the single-target task it is judged on
+most and every seed learned, at the cost of tours, which the report counts.
 DQN's targets sum 3 decisions before they bootstrap, in both arenas (``FULL``, ``n_step
 = 3``, ``agents/dqn.py``): 1.2 s of rewards, discounted by 0.99^8 a decision, so a
 failure's -100 reaches the decisions that led to it in fewer backups (as DDPG's 4-step
@@ -226,6 +234,8 @@ FULL: dict[str, dict[str, Any]] = {
         "actor_lr": 1e-4,
         "critic_lr": 1e-3,
         "action_margin": 0.25,
+        "noise_final": 0.05,
+        "noise_fraction": 0.75,
     },
 }
 #: Settings of one arena only: DDPG's mirror-symmetric networks in the free arena; in the
@@ -238,8 +248,6 @@ ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
         "n_step": 4,
         "mirror": True,
         "mirror_gate": True,
-        "noise_final": 0.05,
-        "noise_fraction": 0.75,
     },
 }
 QUICK_COMMON = {
