@@ -453,19 +453,21 @@ def test_each_arena_is_driven_by_its_own_policy():
     assert not cfg[("dqn-khepera", "free")] and not cfg[("dqn-khepera", "obstacles")]
     line = pc.budget_line(False)
     assert "DDPG in the free arena, DDPG in the obstacle arena (where the IR ring" in line
-    # ... and 4-step critic targets in the obstacle arena only.
+    # ... and DDPG's 4-step critic targets in the obstacle arena only, DQN's 3-step in both.
     n = {(c.agent, c.table): c.agent_config.get("n_step", 1) for c in pc.cells(2, False)}
     assert n[("ddpg", "obstacles")] == 4 and n[("ddpg", "free")] == 1
-    assert n[("dqn-khepera", "free")] == 1 and n[("dqn-khepera", "obstacles")] == 1
-    # ... and noise that decays in the obstacle arena only, which the report's line names.
+    assert n[("dqn-khepera", "free")] == 3 and n[("dqn-khepera", "obstacles")] == 3
+    assert "n-step targets: DQN 3 in the free arena, DQN 3 in the obstacle arena, DDPG 4" in line
+    # ... and DDPG's noise that decays in both arenas, which the report's line names.
     decay = {(c.agent, c.table): c.agent_config.get("noise_final") for c in pc.cells(2, False)}
     assert decay == {
         ("dqn-khepera", "free"): None,
         ("dqn-khepera", "obstacles"): None,
-        ("ddpg", "free"): None,
+        ("ddpg", "free"): 0.05,
         ("ddpg", "obstacles"): 0.05,
     }
-    assert "noise: DDPG in the obstacle arena from 0.3 to 0.05 over the first 75% of" in line
+    assert "noise: DDPG in the free arena from 0.3 to 0.05 over the first 75% of" in line
+    assert "DDPG in the obstacle arena from 0.3 to 0.05 over the first 75% of" in line
 
 
 def test_learned_per_target_compares_ddpg_and_dqn_target_by_target():

@@ -1242,7 +1242,7 @@ def budget_line(quick: bool) -> str:
         f"{'-'.join(map(str, dqn['hidden']))}, DDPG actor and critic "
         f"{'-'.join(map(str, ddpg['actor_hidden']))}, DDPG action margin "
         f"{ddpg.get('action_margin', 0.0):g}, mirror-symmetric networks: {mirrored or 'none'}, "
-        f"n-step critic targets: {n_step or 'none'}, decaying exploration noise: "
+        f"n-step targets: {n_step or 'none'}, decaying exploration noise: "
         f"{noise or 'none'} "
         "(the authors': 512 wide, batch 32, 800,000 steps and updates, every period, no "
         "margin, plain networks, one-step targets, constant noise; why the study differs: "
