@@ -136,8 +136,12 @@ study's cell, ``rovernav reproduce position-control --out results/s25/pc25``) 70
 21.39 s (7 collisions, 3 time-outs), 4 tours, 84.1 %. Free arena, measured after that
 run (4 seeds, 0-3, mirror-symmetric networks, ``--config`` the study's free-arena settings):
 with the decay 32 of 32 at 19.09 s per target and 4 of 4 tours, against 32 of 32 at
-19.57 s for the same seeds with the constant noise in ``results/s25/pc25``; the study
-keeps the constant noise there until a full run checks it on 10 seeds.
+19.57 s for the same seeds with the constant noise in ``results/s25/pc25``. On 10 seeds
+(2026-12-22, AMD EPYC): with the decay 80 of 80 at 19.15 s per target, every seed
+19.06-19.34 s, against 21.10 s with the constant noise (``results/s34/pc34``: one seed
+at 32.3 s), but 6 of 10 tours against 9; ``noise_final`` 0.1: 80 of 80 at 19.49 s, 6
+tours; 0.15: 72 of 80, 5 tours. The study now takes the decay to 0.05 in both arenas
+(``experiments/position_control.py``).
 
 Defaults. The paper's text (seeds/002) gives neither network sizes nor learning rates nor
 any other DDPG setting. The defaults below are those of the authors' public training
