@@ -388,6 +388,7 @@ BAD = [
     ),
     (["train", ENV, "dqn", "--set", "mirror=true"], "needs a mirror-symmetric env"),
     (["train", "rovernav/KheperaPositionContinuous-v0", "ddpg", "--set", "n_step=0"], "n_step"),
+    (["train", ENV, "dqn-her", "--set", "n_step=2"], "n_step > 1 needs variant 'dqn', not 'her'"),
     (
         [
             "train",
