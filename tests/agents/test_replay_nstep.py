@@ -1,11 +1,15 @@
-"""n-step returns of the replay (``replay.n_step``) on hand-made episodes, value by value
-(DDPG's critic target with them: tests/agents/test_ddpg.py)."""
+"""n-step returns of the replay (``replay.n_step``) on hand-made episodes, value by value,
+and DQN's batch with them (DDPG's critic target with them: tests/agents/test_ddpg.py)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from rovernav.agents.common import replay
+from rovernav.agents.common.config import ConfigError
+from rovernav.agents.dqn import DQNConfig, make_train
+from rovernav.envs.position import PositionEnv
 
 
 def _buffer(rows, capacity):
@@ -83,11 +87,6 @@ def test_dqn_n_step_batch_by_hand():
     discounted sum up to its episode's end (a termination or truncation) or the newest
     row, its bootstrap weight gamma^(k + 1) (0 after a termination) and its next
     observation the one after the last step summed."""
-    import jax
-
-    from rovernav.agents.dqn import DQNConfig, make_train
-    from rovernav.envs.position import PositionEnv
-
     env = PositionEnv(continuous=False)
     cfg = DQNConfig(num_envs=2, buffer_size=16, batch_size=16, gamma=0.5, n_step=3, hidden=(8,))
     agent = make_train(cfg, env, env.default_params)
@@ -130,9 +129,6 @@ def test_dqn_n_step_batch_by_hand():
 
 
 def test_dqn_n_step_needs_the_plain_variant():
-    from rovernav.agents.common.config import ConfigError
-    from rovernav.agents.dqn import DQNConfig
-
     for variant in ("her", "shape"):
         with pytest.raises(ConfigError, match="n_step > 1 needs variant 'dqn'"):
             DQNConfig(variant=variant, n_step=2).validate()

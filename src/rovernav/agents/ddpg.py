@@ -323,9 +323,8 @@ class DDPGConfig(ChunkedBudget):
             ),
             nonnegative=("gradient_steps", "learning_starts", "scene_bank", "actor_delay"),
             discount=("gamma", "tau"),
+            integer=("n_step",),
         )
-        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
-            raise ConfigError(f"n_step must be an integer, got {self.n_step!r}")
         if self.critic_form not in ("q", "advantage"):
             raise ConfigError(f"critic_form must be 'q' or 'advantage', got {self.critic_form!r}")
         for name in ("actor_lr", "critic_lr", "max_grad_norm", "ou_dt", "advantage_scale"):

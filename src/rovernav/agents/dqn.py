@@ -134,11 +134,10 @@ class DQNConfig(ChunkedBudget):
             nonnegative=("gradient_steps", "her_k", "scene_bank", "learning_starts"),
             unit=("eps_start", "eps_end", "exploration_fraction"),
             discount=("gamma",),
+            integer=("n_step",),
         )
         check_replay(self)
         check_widths(self, "hidden")
-        if isinstance(self.n_step, bool) or not isinstance(self.n_step, int):
-            raise ConfigError(f"n_step must be an integer, got {self.n_step!r}")
         if self.n_step > 1 and self.variant != "dqn":
             # HER's relabelled goals and the shaping potentials change every reward summed.
             raise ConfigError(f"n_step > 1 needs variant 'dqn', not {self.variant!r}")

@@ -149,12 +149,19 @@ def check_ranges(
     nonnegative: tuple[str, ...] = (),
     unit: tuple[str, ...] = (),
     discount: tuple[str, ...] = (),
+    integer: tuple[str, ...] = (),
 ) -> None:
     """The range checks every agent config shares; raises ``ConfigError`` naming the field.
 
-    ``positive``: > 0; ``nonnegative``: >= 0; ``unit``: in [0, 1]; ``discount``: in (0, 1].
+    ``positive``: > 0; ``nonnegative``: >= 0; ``unit``: in [0, 1]; ``discount``: in (0, 1];
+    ``integer``: an ``int`` (not a bool), checked first.
     """
     import math
+
+    for name in integer:
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(f"{name} must be an integer, got {v!r}")
 
     for name in positive:
         v = getattr(cfg, name)
