@@ -214,6 +214,45 @@ def test_low_level_relabel_within_options():
         assert ri == (0.0 if hit else -1.0) and bool(ti) == hit
 
 
+
+@pytest.mark.parametrize("variant", ["gdh", "hdqn"])
+@pytest.mark.parametrize("scale", [1.0, 1.2])
+def test_low_level_collision_reward_scale(variant, scale):
+    # Two stored steps toward (4, 4): a move (0,0)->(0,1), then a collision at (0,1). The
+    # low level's reward is -1 for the move and scale * the env's -50 for the collision,
+    # whatever goal a sample is relabelled with (-50 * 1.2 = -60, worked by hand).
+    ag, env = agent(variant, her_k=4, lo_collision_scale=scale)
+    cap = ag.capacity_t
+
+    def lo(p):
+        return {
+            "observation": jnp.zeros((2, 1, 50), jnp.uint8),
+            "achieved_goal": jnp.asarray(p, jnp.float32)[:, None],
+            "desired_goal": jnp.full((2, 1, 2), 4.0),
+        }
+
+    data = {
+        "obs": lo([(0, 0), (0, 1)]),
+        "action": jnp.ones((2, 1), jnp.int32),
+        "terminated": jnp.array([[False], [True]]),
+        "done": jnp.array([[False], [True]]),
+        "collision": jnp.array([[False], [True]]),
+        "next_obs": lo([(0, 1), (0, 1)]),
+    }
+    data = jax.tree.map(lambda x: jnp.zeros((cap, *x.shape[1:]), x.dtype).at[:2].set(x), data)
+    buf = replay.ReplayState(data, jnp.int32(2), jnp.int32(2))
+    obs, action, reward, term, nobs = ag.lo_batch(buf, jax.random.PRNGKey(3))
+    start = np.asarray(obs["achieved_goal"])
+    goal = np.asarray(obs["desired_goal"])
+    reward, term = np.asarray(reward), np.asarray(term)
+    hit = start[:, 1] == 1  # the collision's samples
+    assert hit.any() and (~hit).any()
+    assert np.all(reward[hit] == -50.0 * scale) and np.all(term[hit])
+    # The move's samples: 0 and terminal when relabelled with the cell it reached, else -1.
+    reached = np.all(goal[~hit] == (0, 1), axis=-1)
+    assert np.all(reward[~hit] == np.where(reached, 0.0, -1.0))
+    assert np.array_equal(term[~hit], reached)
+
 def _learn(variant, **kw):
     env = MarsMultiEnv(5, 5, n_goals=2)
     params = env.make_params(density=0.1, min_goal_dist=2, max_goal_dist=6)

@@ -140,6 +140,26 @@ class HDQNConfig(ChunkedBudget):
     """Global gradient-norm clip."""
     her_k: int = 4
     """Relabelled samples per real one in each layer (paper: 4:1); ``gdh`` only."""
+    lo_collision_scale: float = 1.0
+    """The low level's intrinsic reward for a collision, as a multiple of the env's
+    (``reward_collision``, -50); the high level always learns from the env's own.
+    GDH-DQN uses 1.2 (-60), H-DQN 1.0.
+
+    At gamma 0.98 and -1 a step, a low level that never reaches its subgoal is worth
+    -1 / (1 - 0.98) = -50, the collision's own reward: where the controller is far from its
+    subgoal or stuck, a collision costs nothing more than wandering, and a small error in
+    the Q-values makes it the greedy move. At -60 it is strictly worse. Measured 2026-12-23
+    (AMD EPYC; ``rovernav train rovernav/Mars-SIZE-MultiGoal-v0 AGENT --seeds 10 --steps N
+    --set lo_collision_scale=X``, the study's budgets; collisions per training episode over
+    the second half of the run, greedy on 1,000 fresh scenes), X = 1.0 / 1.2: GDH-DQN on
+    20x30 collisions 0.07 / 0.00 % (4 / 0 seeds with any), highest 84.0 / 82.3, average
+    42.0 / 40.4, greedy success 66.2 / 65.6 %, greedy collisions 0.22 / 0.07 %; on 20x20
+    0.09 / 0.00 % (6 / 0 seeds), highest 88.1 / 88.0, greedy 74.9 / 74.0 %, greedy
+    collisions 0.86 / 0.04 %; on 10x10 (300k) 0.38 / 0.32 %, highest 98.8 / 99.1, greedy
+    90.9 / 90.9 %, greedy collisions 0.20 / 0.43 %. H-DQN, whose controller learns
+    without hindsight, on 20x30: two of its 10 seeds fell to 27.1 and 4.6 % greedy success,
+    highest 73.4 -> 64.4 %, so it keeps 1.0. 2.0 (-100) costs GDH-DQN success (20x30, 4
+    seeds: greedy 65.3 -> 59.7 %)."""
     waypoints: bool = False
     """Offer the lattice nodes as short-term goals too (off: the task goals only).
 
@@ -187,6 +207,7 @@ class HDQNConfig(ChunkedBudget):
                 "waypoint_spacing",
                 "waypoint_steps",
                 "lr",
+                "lo_collision_scale",
             ),
             nonnegative=(
                 "gradient_steps",
@@ -210,7 +231,7 @@ class HDQNConfig(ChunkedBudget):
 
 AGENTS = {
     "h-dqn": HDQNConfig(variant="hdqn", waypoints=True),
-    "gdh-dqn": HDQNConfig(variant="gdh"),
+    "gdh-dqn": HDQNConfig(variant="gdh", lo_collision_scale=1.2),
 }
 
 
@@ -547,6 +568,9 @@ class HDQN:
         nobs = {**nobs, "desired_goal": g}
         reached = self.env.goal_reached(nobs["achieved_goal"], g) & ~b["collision"]
         reward = self.env.compute_reward(nobs["achieved_goal"], g, b["collision"], self.env_params)
+        if cfg.lo_collision_scale != 1.0:
+            hit = self.env_params.reward_collision * cfg.lo_collision_scale
+            reward = jnp.where(b["collision"], hit, reward)
         return obs, b["action"], reward, reached | b["collision"], nobs
 
     def lo_loss(self, params, target, obs, action, reward, term, nobs):
