@@ -214,7 +214,6 @@ def test_low_level_relabel_within_options():
         assert ri == (0.0 if hit else -1.0) and bool(ti) == hit
 
 
-
 @pytest.mark.parametrize("variant", ["gdh", "hdqn"])
 @pytest.mark.parametrize("scale", [1.0, 1.2])
 def test_low_level_collision_reward_scale(variant, scale):
@@ -252,6 +251,7 @@ def test_low_level_collision_reward_scale(variant, scale):
     reached = np.all(goal[~hit] == (0, 1), axis=-1)
     assert np.all(reward[~hit] == np.where(reached, 0.0, -1.0))
     assert np.array_equal(term[~hit], reached)
+
 
 def _learn(variant, **kw):
     env = MarsMultiEnv(5, 5, n_goals=2)
