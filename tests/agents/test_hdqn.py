@@ -176,32 +176,40 @@ def test_high_level_future_cells_stay_in_the_episode():
     assert {tuple(c) for c in cells[250:]} == {(4.0, 4.0)}
 
 
+def lo_column(cells, goal=4.0):
+    """Low-level observations of one env column at ``cells``, all toward ``goal``."""
+    n = len(cells)
+    return {
+        "observation": jnp.zeros((n, 1, 50), jnp.uint8),
+        "achieved_goal": jnp.asarray(cells, jnp.float32)[:, None],
+        "desired_goal": jnp.full((n, 1, 2), goal),
+    }
+
+
+def lo_buffer(ag, data):
+    """A low-level replay holding ``data``'s rows (leaves ``(n, 1, ...)``) first."""
+    n = data["action"].shape[0]
+    cap = ag.capacity_t
+    data = jax.tree.map(lambda x: jnp.zeros((cap, *x.shape[1:]), x.dtype).at[:n].set(x), data)
+    return replay.ReplayState(data, jnp.int32(n), jnp.int32(n))
+
+
 def test_low_level_relabel_within_options():
     ag, env = agent(her_k=1_000_000)  # relabel (almost) every sample
-    cap = ag.capacity_t
     # One column: an option of 3 steps (0,0)->(0,1)->(0,2)->(1,2) toward (4, 4), then a new
     # option. ``done`` marks option ends, which bound the relabelling.
     path = [(0, 1), (0, 2), (1, 2), (2, 2)]
     prev = [(0, 0), (0, 1), (0, 2), (1, 2)]
     n = len(path)
-
-    def lo(p):
-        return {
-            "observation": jnp.zeros((n, 1, 50), jnp.uint8),
-            "achieved_goal": jnp.asarray(p, jnp.float32)[:, None],
-            "desired_goal": jnp.full((n, 1, 2), 4.0),
-        }
-
     data = {
-        "obs": lo(prev),
+        "obs": lo_column(prev),
         "action": jnp.ones((n, 1), jnp.int32),
         "terminated": jnp.zeros((n, 1), bool),
         "done": jnp.array([[False], [False], [True], [True]]),
         "collision": jnp.zeros((n, 1), bool),
-        "next_obs": lo(path),
+        "next_obs": lo_column(path),
     }
-    data = jax.tree.map(lambda x: jnp.zeros((cap, *x.shape[1:]), x.dtype).at[:n].set(x), data)
-    buf = replay.ReplayState(data, jnp.int32(n), jnp.int32(n))
+    buf = lo_buffer(ag, data)
     obs, action, reward, term, nobs = ag.lo_batch(buf, jax.random.PRNGKey(1))
     g = np.asarray(obs["desired_goal"])
     ach = np.asarray(nobs["achieved_goal"])
@@ -221,25 +229,15 @@ def test_low_level_collision_reward_scale(variant, scale):
     # low level's reward is -1 for the move and scale * the env's -50 for the collision,
     # whatever goal a sample is relabelled with (-50 * 1.2 = -60, worked by hand).
     ag, env = agent(variant, her_k=4, lo_collision_scale=scale)
-    cap = ag.capacity_t
-
-    def lo(p):
-        return {
-            "observation": jnp.zeros((2, 1, 50), jnp.uint8),
-            "achieved_goal": jnp.asarray(p, jnp.float32)[:, None],
-            "desired_goal": jnp.full((2, 1, 2), 4.0),
-        }
-
     data = {
-        "obs": lo([(0, 0), (0, 1)]),
+        "obs": lo_column([(0, 0), (0, 1)]),
         "action": jnp.ones((2, 1), jnp.int32),
         "terminated": jnp.array([[False], [True]]),
         "done": jnp.array([[False], [True]]),
         "collision": jnp.array([[False], [True]]),
-        "next_obs": lo([(0, 1), (0, 1)]),
+        "next_obs": lo_column([(0, 1), (0, 1)]),
     }
-    data = jax.tree.map(lambda x: jnp.zeros((cap, *x.shape[1:]), x.dtype).at[:2].set(x), data)
-    buf = replay.ReplayState(data, jnp.int32(2), jnp.int32(2))
+    buf = lo_buffer(ag, data)
     obs, action, reward, term, nobs = ag.lo_batch(buf, jax.random.PRNGKey(3))
     start = np.asarray(obs["achieved_goal"])
     goal = np.asarray(obs["desired_goal"])

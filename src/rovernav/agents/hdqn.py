@@ -310,6 +310,10 @@ class HDQN:
         self.cfg = config
         self.env = env
         self.env_params = env_params
+        # The low level's rewards: the env's, with its collision scaled (lo_collision_scale).
+        self.lo_params = env_params.replace(
+            reward_collision=env_params.reward_collision * config.lo_collision_scale
+        )
         self.k_goals = env.n_goals
         s = config.waypoint_spacing
         offs = [(-s, 0), (0, s), (s, 0), (0, -s), (-s, s), (s, s), (s, -s), (-s, -s)]
@@ -567,10 +571,7 @@ class HDQN:
         obs = {**obs, "desired_goal": g}
         nobs = {**nobs, "desired_goal": g}
         reached = self.env.goal_reached(nobs["achieved_goal"], g) & ~b["collision"]
-        reward = self.env.compute_reward(nobs["achieved_goal"], g, b["collision"], self.env_params)
-        if cfg.lo_collision_scale != 1.0:
-            hit = self.env_params.reward_collision * cfg.lo_collision_scale
-            reward = jnp.where(b["collision"], hit, reward)
+        reward = self.env.compute_reward(nobs["achieved_goal"], g, b["collision"], self.lo_params)
         return obs, b["action"], reward, reached | b["collision"], nobs
 
     def lo_loss(self, params, target, obs, action, reward, term, nobs):
