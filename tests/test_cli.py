@@ -425,6 +425,9 @@ BAD = [
     # Near names of this command only (tyro suggests render's --seed as well).
     (["train", ENV, "dqn", "--sed", "3"], "Unrecognized options --sed, 3 (did you mean --seeds?)"),
     (["trian", ENV, "dqn"], "unknown command 'trian' (commands: list, train, eval,"),
+    # A run folder given bare, as `plot` and `compare` take theirs: the flag it needs.
+    (["eval", "runs/a"], "option runs/a (rovernav eval takes a run folder as --run runs/a)"),
+    (["render", "runs/a", "--out", "x.gif"], "(rovernav render takes a run folder as --run"),
     # Another command's option: which commands take it.
     (["eval", "--run", "r", "--seed", "3"], "rovernav eval takes no --seed (rovernav render does;"),
     (

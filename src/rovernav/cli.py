@@ -941,6 +941,10 @@ def _unrecognized(text: str, command: str | None) -> str | None:
     if m.group(2):  # the first word is no command
         return f"unknown command {given[0]!r} (commands: {m.group(2).strip()})"
     said = f"Unrecognized option{'s' if len(given) > 1 else ''} {', '.join(given)}"
+    bare = [o for o in given if not o.startswith("-")]
+    if command in ("eval", "render") and len(bare) == len(given) == 1:
+        # `rovernav eval RUN` as `plot` and `compare` take their runs: say the flag.
+        return f"{said} (rovernav {command} takes a run folder as --run {bare[0]})"
     near = [f for f, c in _suggested_flags(text) if c == command]
     return said + (f" (did you mean {near[0]}?)" if near else "")
 
