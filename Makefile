@@ -5,6 +5,7 @@ BIN := $(VENV)/bin
 .PHONY: demo test bench clean
 
 $(BIN)/activate:
+	@$(PY) -c 'import sys; v = sys.version.split()[0]; sys.exit(0 if sys.version_info >= (3, 11) else f"rovernav needs Python >= 3.11; $(PY) is {v} (give another: make demo PY=python3.12)")'
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
