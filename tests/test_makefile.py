@@ -1,4 +1,6 @@
-"""The Makefile's own check: an older Python is refused in one line, before any venv."""
+"""The Makefile's own check: an older Python is refused in one line, before any venv.
+
+`make test` runs this suite, so `make` is there wherever it runs."""
 
 import shutil
 import stat
@@ -11,7 +13,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
 @pytest.mark.parametrize(("version", "refused"), [((3, 10, 13), True), ((3, 11, 0), False)])
 def test_make_refuses_an_older_python_before_making_the_venv(tmp_path, version, refused):
     shutil.copy(ROOT / "Makefile", tmp_path / "Makefile")
