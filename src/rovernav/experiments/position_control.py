@@ -90,6 +90,10 @@ and 17 of 32 with obstacles (every period, the same 4 seeds: 19.78 s free, 15-18
 every period with batch 128 instead of 32, 32 of 32 free at 19.87 s and 17 of 32 with
 obstacles. The study's DQN with twice the budget (800,000 env steps, 4 seeds): 24 of 32
 obstacle-arena targets against 22 of 32 for the same seeds at 400,000 (results/pc15).
+DDPG's obstacle cell with twice the budget (10 seeds, this study's settings, AMD EPYC,
+2026-12-23): 70 of 80 test targets at 22.76 s a target against 70 of 80 at 21.39 s at
+400,000 (greedy success on the training targets 91.1 against 84.1 %); with batches of 128
+at 400,000, 68 of 80 at 22.78 s (docs/results.md, session 37).
 In the free arena DDPG's actor and critic are mirror-symmetric (``ARENA_SETTINGS``,
 ``mirror = True``, ``agents/ddpg.py``): the plain actor drove its free-arena test runs with
 the target held 25-30 degrees off the heading (results/pc15: seven of 10 seeds,
