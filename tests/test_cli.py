@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -321,7 +322,7 @@ def test_seed_cis_by_hand():
     assert seed_cis(seeds(0.7)) == {}  # one seed: no spread to report
 
 
-def test_render_tour_drives_the_papers_three_targets(tmp_path, cli_main):
+def test_render_tour_and_target_drive_the_papers_test_runs(tmp_path, cli_main):
     import imageio.v3 as iio
 
     out = tmp_path / "tour.gif"
@@ -339,6 +340,28 @@ def test_render_tour_drives_the_papers_three_targets(tmp_path, cli_main):
         "render", "--env", ENV, "--controller", "astar", "--tour", "--out", tmp_path / "m.gif"
     )
     assert code == 2 and "--tour is for the Khepera" in err and not (tmp_path / "m.gif").exists()
+    # --target B: the single-target test run to the target at B degrees, the one `rovernav
+    # eval` times (IPC at 90 degrees: its time there, step for step).
+    code, text, err = cli_main(*args, "--target", "90", "--overwrite")
+    assert code == 0, err
+    steps = int(re.search(r"success in (\d+) steps", text).group(1))
+    code, js, err = cli_main(
+        "eval", "--env", env, "--controller", "ipc", "--episodes", "1", "--json"
+    )
+    assert code == 0, err
+    at = json.loads(js)["test_targets"]["per_seed"][0]["targets"]
+    assert steps * 0.05 == pytest.approx(next(t["time"] for t in at if t["bearing_deg"] == 90))
+    before = out.read_bytes()
+    for extra, needle in [
+        (["--target", "30", "--overwrite"], "--target must be a test target's bearing (178, 135"),
+        (["--target", "90", "--tour", "--overwrite"], "--target and --tour are two"),
+    ]:
+        code, _, err = cli_main(*args, *extra)
+        assert code == 2 and needle in err and err.count("\n") == 1, err
+    assert out.read_bytes() == before
+    mars = ["render", "--env", ENV, "--controller", "astar", "--out", tmp_path / "m.gif"]
+    code, _, err = cli_main(*mars, "--target", "0")
+    assert code == 2 and "--target is for the Khepera" in err and not (tmp_path / "m.gif").exists()
 
 
 def test_render_gif(run_dir, tmp_path, cli_main):

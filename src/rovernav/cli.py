@@ -106,6 +106,10 @@ class Render:
     tour: bool = False
     """Khepera ids: drive the paper's TP1-TP3 tour from the centre (its test run) instead of
     an episode of the env."""
+    target: float | None = None
+    """Khepera ids: drive the single-target test run to the test target at this bearing
+    (degrees: 178, 135, 45, 0, 90, 225, 270 or 315, 0.95 m out; from the centre, heading
+    0, 100 s), the run `rovernav eval` times, instead of an episode of the env."""
     overwrite: bool = False
     """Replace an existing --out GIF (without it one is refused and left as it is)."""
 
@@ -525,6 +529,7 @@ def cmd_render(a: Render) -> int:
     if not as_gif and Path(a.out).exists() and any(Path(a.out).iterdir()):
         raise CliError(f"--out {a.out} is not empty; name a new or empty folder for the frames")
     _check_source(a.run, a.controller, a.env)
+    target = _test_target(a.target, a.tour)
     if a.run is not None:
         run, state, _ = load_run(a.run)
         _check_run_env(a.env, a.run, run.rc.env_id)
@@ -536,13 +541,17 @@ def cmd_render(a: Render) -> int:
     else:
         env, params, policy = _controller(a.env, a.controller, {})
         pparams = None
-    if a.tour:
+    if a.tour or target is not None:
         if not _is_position_env(env):
-            raise CliError(f"--tour is for the Khepera position ids, not {env.name}")
-        from rovernav.experiments.position_control import protocol_env
+            flag = "--tour" if a.tour else "--target"
+            raise CliError(f"{flag} is for the Khepera position ids, not {env.name}")
+        from rovernav.experiments.position_control import recorded_test_run
 
-        env, params = protocol_env(env, 3)
-    rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
+        # The run `rovernav eval` times, in its program (every seed batched as there).
+        seeds = (state.params, run.rc.seeds, a.seed) if a.run is not None else (None, 1, 0)
+        env, params, rec = recorded_test_run(env, policy, *seeds, target)
+    else:
+        rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)
     frames = episode_frames(env, params, rec)
     if as_gif:
@@ -552,6 +561,20 @@ def cmd_render(a: Render) -> int:
     outcome = "success" if rec["success"] else ("collision" if rec["collision"] else "timeout")
     print(f"wrote {a.out} ({len(frames)} frames, {outcome} in {int(rec['steps'])} steps)")
     return 0
+
+
+def _test_target(bearing: float | None, tour: bool) -> int | None:
+    """The index of ``render --target``'s test target (None without one)."""
+    if bearing is None:
+        return None
+    if tour:
+        raise CliError("--target and --tour are two different test runs; give one of them")
+    from rovernav.envs.position.env import TEST_BEARINGS_DEG
+
+    if bearing not in TEST_BEARINGS_DEG:
+        names = ", ".join(f"{b:g}" for b in TEST_BEARINGS_DEG)
+        raise CliError(f"--target must be a test target's bearing ({names}), got {bearing:g}")
+    return TEST_BEARINGS_DEG.index(bearing)
 
 
 def episode_frames(env, params, rec) -> list:

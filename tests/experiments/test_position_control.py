@@ -280,6 +280,37 @@ def test_test_protocol_keeps_each_seed_apart():
     assert both["mean"]["time"] == pytest.approx((a + b) / 2)
 
 
+def test_recorded_test_run_is_the_run_the_protocol_timed():
+    # `rovernav render --target / --tour` draws one of the protocol's runs from every state
+    # of it (`recorded_test_run`): policy `which` of the batch, to test target j, ending as
+    # the run the protocol timed did, step for step. Two "seeds" that are two controllers.
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    env = PositionEnv(continuous=True, obstacles=True)
+    names = ["villela-braitenberg", "ipc-braitenberg"]
+    policy = pc.switch_policy([make_controller(n, env, env.default_params) for n in names])
+    pp = jnp.arange(2, dtype=jnp.int32)
+    res = pc.run_test_protocol(env, policy, pp, 2)
+    for which, j in ((0, 2), (1, 1)):  # 45 and 135 degrees
+        times = [p["targets"][j]["time"] for p in res["per_seed"]]
+        assert times[0] != pytest.approx(times[1])  # so `which` decides the run
+        test_env, params, rec = pc.recorded_test_run(env, policy, pp, 2, which, j)
+        assert isinstance(test_env, PositionEnv) and int(params.test_target) == j
+        assert bool(rec["success"]) and not bool(rec["collision"])
+        steps = int(rec["steps"])
+        assert steps * float(params.dt) == pytest.approx(times[which])
+        start = np.asarray(rec["first_state"].pose[:2])
+        b = np.radians(TEST_BEARINGS_DEG[j])
+        goal = start + 0.95 * np.array([np.cos(b), np.sin(b)])
+        assert np.asarray(rec["first_state"].targets[0]) == pytest.approx(goal, abs=1e-5)
+        end = np.asarray(rec["states"].pose[steps - 1, :2])
+        assert np.linalg.norm(end - goal) < 0.05  # the success radius
+    _, params, rec = pc.recorded_test_run(env, policy, pp, 2, 1, None)  # the TP1-TP3 tour
+    tour = res["per_seed"][1]["tour"]
+    assert tour["done"] and bool(rec["success"]) and not bool(rec["collision"])
+    assert int(rec["steps"]) * float(params.dt) == pytest.approx(tour["total_time"])
+
+
 def test_separate_runs_are_the_authors_three_target_form(study):
     from rovernav.envs.position import TEST_BEARINGS_DEG
 

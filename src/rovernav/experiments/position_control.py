@@ -397,6 +397,11 @@ def switch_policy(policies: list[Policy]) -> Policy:
     return Policy(name="switch", init=init, act=act)
 
 
+def record(env, params, policy: Policy, policy_params) -> dict[str, Any]:
+    """One test run step by step (``record_episode``, the test key)."""
+    return record_episode(env, params, policy, policy_params, jax.random.PRNGKey(TEST_KEY))
+
+
 def trace(env, params, policy: Policy, policy_params) -> dict[str, jax.Array]:
     """One test run, recorded by ``record_episode``, as the pieces the indices need.
 
@@ -405,7 +410,7 @@ def trace(env, params, policy: Policy, policy_params) -> dict[str, jax.Array]:
     ``alive`` and ``xy`` (m); and ``start_distance``, ``start_xy``, ``success``,
     ``collision``, ``timeout``, ``steps``.
     """
-    rec = record_episode(env, params, policy, policy_params, jax.random.PRNGKey(TEST_KEY))
+    rec = record(env, params, policy, policy_params)
     first, st = rec["first_state"], rec["states"]
     targets = first.targets  # (n_targets, 2), fixed through the episode
     pursued = jnp.concatenate([first.target_index[None], st.target_index[:-1]])
@@ -426,17 +431,18 @@ def trace(env, params, policy: Policy, policy_params) -> dict[str, jax.Array]:
     }
 
 
-def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int):
+def run_tests(env, params, scenes, policy: Policy, policy_params, n_runs: int, keep=trace):
     """Every (arena, policy params, run) test run in one compiled program.
 
     ``policy_params``: leaves with leading axes (arena, P) (seeds, or controller indices).
     Run j of the one-target task drives to test target j; the three-target task has one
-    run. Returns host arrays with leading axes (arena, P, run).
+    run. Returns host arrays with leading axes (arena, P, run): ``keep``'s of each run
+    (``trace``, or ``record`` for every state).
     """
 
     def one(scene, pp, j):
         p = params.replace(scene=scene, test_target=j)
-        return trace(env, p, policy, pp)
+        return keep(env, p, policy, pp)
 
     f = jax.vmap(one, in_axes=(None, None, 0))  # runs
     f = jax.vmap(f, in_axes=(None, 0, None))  # seeds / controllers
@@ -765,23 +771,11 @@ def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> di
     "mean": {...}}``: ``reached`` is the fraction of the eight targets, the indices
     are each seed's mean over the targets it reached, and ``mean`` is over the seeds that
     reached any (the study's tables). ``rovernav eval`` prints it for the Khepera ids."""
-    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, TEST_BEARINGS_DEG, PositionEnv
+    from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, TEST_BEARINGS_DEG
 
-    if not isinstance(env, PositionEnv):
-        raise ValueError(f"the test protocol is for the Khepera position envs, not {env.name}")
-    if policy_params is None:  # a controller: no params; one entry on the policy axis
-        inner = policy
-        policy = dataclasses.replace(inner, init=lambda key, _: inner.init(key, None))
-        policy_params, n_policies = jnp.zeros((1,), jnp.int32), 1
-    pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)  # one arena axis
-
-    def runs(n_targets: int, n_runs: int):
-        test_env, params = protocol_env(env, n_targets)
-        scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
-        return run_tests(test_env, params, scenes, policy, pp, n_runs), float(params.dt)
-
-    single, dt = runs(1, len(TEST_BEARINGS_DEG))
-    tours, _ = runs(3, 1)
+    policy, pp, n_policies = _protocol_policy(env, policy, policy_params, n_policies)
+    single, dt = _protocol_runs(env, policy, pp, 1)
+    tours, _ = _protocol_runs(env, policy, pp, 3)
     per_seed = []
     for i in range(n_policies):
         tr = {k: v[0, i] for k, v in single.items()}
@@ -812,6 +806,51 @@ def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> di
     bearings = [float(b) for b in TEST_BEARINGS_DEG]
     tp = [float(b) for b in SEQUENCE_BEARINGS_DEG]
     return {"targets_deg": bearings, "tour_deg": tp, "per_seed": per_seed, "mean": mean}
+
+
+def _protocol_policy(env, policy: Policy, policy_params, n_policies: int):
+    """``run_test_protocol``'s policy, its params with an arena axis in front, and their
+    count: a controller (``policy_params`` None) is one entry on the policy axis."""
+    from rovernav.envs.position import PositionEnv
+
+    if not isinstance(env, PositionEnv):
+        raise ValueError(f"the test protocol is for the Khepera position envs, not {env.name}")
+    if policy_params is None:  # a controller: no params; one entry on the policy axis
+        inner = policy
+        policy = dataclasses.replace(inner, init=lambda key, _: inner.init(key, None))
+        policy_params, n_policies = jnp.zeros((1,), jnp.int32), 1
+    pp = jax.tree.map(lambda a: jnp.asarray(a)[None], policy_params)  # one arena axis
+    return policy, pp, n_policies
+
+
+def _protocol_runs(env, policy: Policy, pp, n_targets: int, keep=trace):
+    """The protocol's single-target runs (``n_targets`` 1: one per test target) or its
+    tour (3: one run) on ``env``'s own arena, and the control period."""
+    from rovernav.envs.position import TEST_BEARINGS_DEG
+
+    test_env, params = protocol_env(env, n_targets)
+    scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
+    n_runs = len(TEST_BEARINGS_DEG) if n_targets == 1 else 1
+    return run_tests(test_env, params, scenes, policy, pp, n_runs, keep), float(params.dt)
+
+
+def recorded_test_run(env, policy: Policy, policy_params, n_policies: int, which: int, target):
+    """One of ``run_test_protocol``'s runs, every state of it (``record_episode``'s record):
+    policy ``which`` of the axis (a seed of a run; 0 for a controller, ``policy_params``
+    None) driving to test target ``target`` (an index into ``TEST_BEARINGS_DEG``), or the
+    TP1-TP3 tour where ``target`` is None. It is run in the program of those runs (every
+    policy and target batched as there), so it ends on the step ``rovernav eval`` timed: a
+    policy that stands still in front of an obstacle, switching its turn, can leave a few
+    steps earlier or later in a program batched otherwise (float rounding). Returns the
+    test env, its params (with that target) and the record."""
+    policy, pp, _ = _protocol_policy(env, policy, policy_params, n_policies)
+    n_targets = 3 if target is None else 1
+    rec, _ = _protocol_runs(env, policy, pp, n_targets, keep=record)
+    rec = jax.tree.map(lambda a: a[0, which, 0 if target is None else target], rec)
+    test_env, params = protocol_env(env, n_targets)
+    if target is not None:
+        params = params.replace(test_target=target)
+    return test_env, params, rec
 
 
 #: Table of the diagnostic tour without walls (``bare_tour_rows``).
