@@ -774,8 +774,9 @@ def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> di
     from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, TEST_BEARINGS_DEG
 
     policy, pp, n_policies = _protocol_policy(env, policy, policy_params, n_policies)
-    single, dt = _protocol_runs(env, policy, pp, 1)
-    tours, _ = _protocol_runs(env, policy, pp, 3)
+    single, _, params = _protocol_runs(env, policy, pp, 1)
+    tours, _, _ = _protocol_runs(env, policy, pp, 3)
+    dt = float(params.dt)
     per_seed = []
     for i in range(n_policies):
         tr = {k: v[0, i] for k, v in single.items()}
@@ -825,13 +826,13 @@ def _protocol_policy(env, policy: Policy, policy_params, n_policies: int):
 
 def _protocol_runs(env, policy: Policy, pp, n_targets: int, keep=trace):
     """The protocol's single-target runs (``n_targets`` 1: one per test target) or its
-    tour (3: one run) on ``env``'s own arena, and the control period."""
+    tour (3: one run) on ``env``'s own arena (``run_tests``), the test env and its params."""
     from rovernav.envs.position import TEST_BEARINGS_DEG
 
     test_env, params = protocol_env(env, n_targets)
     scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
     n_runs = len(TEST_BEARINGS_DEG) if n_targets == 1 else 1
-    return run_tests(test_env, params, scenes, policy, pp, n_runs, keep), float(params.dt)
+    return run_tests(test_env, params, scenes, policy, pp, n_runs, keep), test_env, params
 
 
 def recorded_test_run(env, policy: Policy, policy_params, n_policies: int, which: int, target):
@@ -840,14 +841,13 @@ def recorded_test_run(env, policy: Policy, policy_params, n_policies: int, which
     None) driving to test target ``target`` (an index into ``TEST_BEARINGS_DEG``), or the
     TP1-TP3 tour where ``target`` is None. It is run in the program of those runs (every
     policy and target batched as there), so it ends on the step ``rovernav eval`` timed: a
-    policy that stands still in front of an obstacle, switching its turn, can leave a few
-    steps earlier or later in a program batched otherwise (float rounding). Returns the
-    test env, its params (with that target) and the record."""
+    policy that stands still in front of an obstacle, switching its turn, can leave at
+    another step, or not at all, in a program batched otherwise (float rounding). Returns
+    the test env, its params (with that target) and the record."""
     policy, pp, _ = _protocol_policy(env, policy, policy_params, n_policies)
     n_targets = 3 if target is None else 1
-    rec, _ = _protocol_runs(env, policy, pp, n_targets, keep=record)
+    rec, test_env, params = _protocol_runs(env, policy, pp, n_targets, keep=record)
     rec = jax.tree.map(lambda a: a[0, which, 0 if target is None else target], rec)
-    test_env, params = protocol_env(env, n_targets)
     if target is not None:
         params = params.replace(test_target=target)
     return test_env, params, rec
