@@ -537,10 +537,10 @@ def cmd_render(a: Render) -> int:
             raise CliError(f"--seed must be in [0, {run.rc.seeds - 1}] for this run")
         env, params = run.env, run.eval_params
         policy = run.agent.policy()
-        pparams = jax.tree.map(lambda x: x[a.seed], state.params)
+        seed_params, n_seeds, which = state.params, run.rc.seeds, a.seed
     else:
         env, params, policy = _controller(a.env, a.controller, {})
-        pparams = None
+        seed_params, n_seeds, which = None, 1, 0
     if a.tour or target is not None:
         if not _is_position_env(env):
             flag = "--tour" if a.tour else "--target"
@@ -548,9 +548,9 @@ def cmd_render(a: Render) -> int:
         from rovernav.experiments.position_control import recorded_test_run
 
         # The run `rovernav eval` times, in its program (every seed batched as there).
-        seeds = (state.params, run.rc.seeds, a.seed) if a.run is not None else (None, 1, 0)
-        env, params, rec = recorded_test_run(env, policy, *seeds, target)
+        env, params, rec = recorded_test_run(env, policy, seed_params, n_seeds, which, target)
     else:
+        pparams = None if seed_params is None else jax.tree.map(lambda x: x[which], seed_params)
         rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))
     rec = jax.device_get(rec)
     frames = episode_frames(env, params, rec)
@@ -569,7 +569,7 @@ def _test_target(bearing: float | None, tour: bool) -> int | None:
         return None
     if tour:
         raise CliError("--target and --tour are two different test runs; give one of them")
-    from rovernav.envs.position.env import TEST_BEARINGS_DEG
+    from rovernav.envs.position import TEST_BEARINGS_DEG
 
     if bearing not in TEST_BEARINGS_DEG:
         names = ", ".join(f"{b:g}" for b in TEST_BEARINGS_DEG)
