@@ -5,16 +5,18 @@ inside one jitted ``lax.scan``; uniformly random (v, w) actions drawn inside the
 finished episodes reset in the same step (target on the 0.8 m circle, random heading).
 
 Peers, written here with the same dynamics: ``NumpyKhepera`` steps N copies with numpy
-(exact unicycle arcs over 50 ms with wheel saturation, eight IR rays cast in closed form
-against walls, circles and boxes, the disc collision and bound checks, reward -d^2 / +100 /
--100, auto-reset). Run with N = 1 in a Python loop it is the authors' style of env (one
-robot, numpy per step; their own env drives CoppeliaSim and cannot run here); with
-N = 4,096 it is a vectorised numpy env, the strongest CPU peer. Before timing, a lockstep
-check drives the JAX env and the numpy one with the same actions from the same state and
-stops the benchmark if their observations ever differ by more than 1e-4.
+(exact unicycle arcs over 50 ms with wheel saturation, eight IR rays, or beams of five
+rays each, cast in closed form against walls, circles and boxes, the disc collision and bound
+checks, reward -d^2 / +100 / -100, auto-reset). Run with N = 1 in a Python loop it is
+the authors' style of env (one robot, numpy per step; their own env drives CoppeliaSim
+and cannot run here); with N = 4,096 it is a vectorised numpy env, the strongest CPU
+peer. Before timing, a lockstep check drives the JAX env and the numpy one with the same
+actions from the same state and stops the benchmark if their observations ever differ by
+more than 1e-4.
 
 Run: ``.venv/bin/python benchmarks/position_throughput.py`` (``--obstacles`` for the
-obstacle arena; ``--json`` for a machine-readable line).
+obstacle arena; ``--ir-half-angle 20`` for the position study's IR beams; ``--json`` for a
+machine-readable line).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from bench_report import report
 
 from rovernav.agents.common.driver import over_seeds
 from rovernav.envs.position import PositionEnv
-from rovernav.envs.sim.sensors import KHEPERA_IV_IR_ANGLES_DEG
+from rovernav.envs.sim.sensors import IR_BEAM_RAYS, KHEPERA_IV_IR_ANGLES_DEG
 from rovernav.envs.wrappers import AutoReset, VmapEnv
 
 EPS = 1e-9
@@ -60,6 +62,8 @@ class NumpyKhepera:
         self.circ = np.asarray(s.circles, np.float64)[np.asarray(s.circle_mask)]
         self.box = np.asarray(s.boxes, np.float64)[np.asarray(s.box_mask)]
         self.ir_angles = np.deg2rad(np.asarray(KHEPERA_IV_IR_ANGLES_DEG, np.float64))
+        half = float(p.ir_half_angle)  # 0: one ray per sensor
+        self.beam = np.deg2rad(np.linspace(-half, half, IR_BEAM_RAYS if half else 1))
         self.pose = np.zeros((n, 3))
         self.target = np.zeros((n, 2))
         self.t = np.zeros(n, np.int64)
@@ -137,10 +141,12 @@ class NumpyKhepera:
         return c
 
     def readings(self, pose):
-        ang = pose[:, 2:3] + self.ir_angles
+        ang = pose[:, 2:3] + self.ir_angles  # (N, 8) mounting directions
         ca, sa = np.cos(ang), np.sin(ang)
         ox, oy = pose[:, 0:1] + self.body * ca, pose[:, 1:2] + self.body * sa
-        r = self.ray_cast(ox, oy, ca, sa)
+        beam = ang[..., None] + self.beam  # (N, 8, rays): each sensor's beam from its rim point
+        ox, oy = (np.broadcast_to(o[..., None], beam.shape) for o in (ox, oy))
+        r = self.ray_cast(ox, oy, np.cos(beam), np.sin(beam)).min(-1)
         return np.where(r < self.ir_range, (self.ir_range - r) / self.ir_range, 0.0)
 
     def obs(self):
@@ -285,9 +291,15 @@ def main():
     ap.add_argument("--envs", type=int, nargs="+", default=[4096, 16384])
     ap.add_argument("--loop-steps", type=int, default=3000, help="steps of the Python loop")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--ir-half-angle",
+        type=float,
+        default=0.0,
+        help="IR beam half-angle (deg): 0 = one ray per sensor (the default), 20 = the study's",
+    )
     a = ap.parse_args()
     env = PositionEnv(continuous=True, obstacles=a.obstacles)
-    params = env.default_params
+    params = env.make_params(ir_half_angle=a.ir_half_angle)
     worst = lockstep_check(env, params)
     if worst > 1e-4:
         raise SystemExit(f"lockstep: observations differ by {worst:.2e} > 1e-4")
@@ -307,6 +319,7 @@ def main():
     if not a.json:
         best = max(v for k, v in rows.items() if k.startswith("rovernav"))
         arena = "obstacles" if a.obstacles else "no obstacles"
+        arena += f", IR beam +-{a.ir_half_angle:g} deg" if a.ir_half_angle else ", IR rays"
         print(
             f"{arena}; lockstep max |obs diff| {worst:.1e}; best rovernav / vectorised numpy "
             f"{best / rows['numpy_vectorised_4096']:.1f}x; jax {jax.__version__} on "

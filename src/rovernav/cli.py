@@ -421,6 +421,7 @@ def cmd_eval(a: Eval) -> int:
             result["ci95"] = seed_cis(per_seed)
         label = run.rc.agent
         env, protocol_args = run.env, (run.agent.policy(), state.params, run.rc.seeds)
+        params = run.eval_params
     else:
         env, params, pol = _controller(a.env, a.controller, _env_overrides(a.density, a.env_set))
         _check_path_length_env(a, env, a.env)
@@ -433,7 +434,9 @@ def cmd_eval(a: Eval) -> int:
     if _is_position_env(env):
         from rovernav.experiments.position_control import run_test_protocol
 
-        result["test_targets"] = run_test_protocol(env, *protocol_args)
+        # The protocol's env has the run's (or --env-set's) IR beam.
+        beam = float(params.ir_half_angle)
+        result["test_targets"] = run_test_protocol(env, *protocol_args, ir_half_angle=beam)
     if a.json:
         print(json.dumps(json_safe(result), allow_nan=False))
     else:
@@ -548,7 +551,10 @@ def cmd_render(a: Render) -> int:
         from rovernav.experiments.position_control import recorded_test_run
 
         # The run `rovernav eval` times, in its program (every seed batched as there).
-        env, params, rec = recorded_test_run(env, policy, seed_params, n_seeds, which, target)
+        beam = float(params.ir_half_angle)
+        env, params, rec = recorded_test_run(
+            env, policy, seed_params, n_seeds, which, target, ir_half_angle=beam
+        )
     else:
         pparams = None if seed_params is None else jax.tree.map(lambda x: x[which], seed_params)
         rec = record_episode(env, params, policy, pparams, jax.random.PRNGKey(a.seed))

@@ -22,7 +22,7 @@ from rovernav.envs.position import (
     layout_scene,
 )
 from rovernav.envs.position.viewer import episode_frames, plot_paths, write_gif
-from rovernav.envs.sim import integrate_pose
+from rovernav.envs.sim import integrate_pose, ir_readings
 
 POSITION_IDS = [
     "rovernav/KheperaPosition-v0",
@@ -247,6 +247,25 @@ def test_obstacle_layouts_that_overlap_are_refused():
     assert issubclass(LayoutError, ValueError)
 
 
+def test_ir_beam_setting_reaches_the_observation():
+    # Beside a box of the default layout (the seat of a dithering DDPG seed): one ray per
+    # sensor by default, 20-degree beams with ir_half_angle=20; the step's observation
+    # carries the readings of the beam it was asked for, and a beam, whose rays include
+    # the axis, never reads less than the axis alone.
+    env = PositionEnv(continuous=True, obstacles=True)
+    key = jax.random.PRNGKey(0)
+    seen = {}
+    for half in (0.0, 20.0):
+        params = env.make_params(ir_half_angle=half)
+        _, state = env.reset(key, params)
+        state = state.replace(pose=jnp.array([-0.107, 0.230, -2.6], jnp.float32))
+        obs, after, *_ = env.step(key, state, jnp.zeros(2, jnp.float32), params)
+        want = ir_readings(params.scene, after.pose, 0.2, params.body_radius, half)
+        np.testing.assert_allclose(np.asarray(obs[4:]), np.asarray(want), atol=1e-6)
+        seen[half] = np.asarray(obs[4:])
+    assert np.all(seen[20.0] >= seen[0.0]) and seen[20.0].max() > seen[0.0].max() + 0.05
+
+
 @pytest.mark.parametrize(
     "overrides, match",
     [
@@ -256,6 +275,8 @@ def test_obstacle_layouts_that_overlap_are_refused():
         ({"test": "maybe"}, "as bool"),
         ({"test_target": 8}, "test_target"),
         ({"ir_fail": 0.0}, "ir_fail"),
+        ({"ir_half_angle": -5.0}, "ir_half_angle must be in"),
+        ({"ir_half_angle": 90.0}, "ir_half_angle must be in"),
         ({"dt": -0.05}, "dt must be"),
     ],
 )

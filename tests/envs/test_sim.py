@@ -201,9 +201,10 @@ def test_clearance_and_disc_collision():
 def test_ir_ring_on_a_hand_placed_wall():
     wall = make_scene(segments=[[0.15, -1.0, 0.15, 1.0]])
     facing = jnp.array([0.0, 0.0, 0.0])
-    # Front sensor: ray from the rim (0.0704, 0) to x = 0.15 -> 0.0796 m, reading
-    # (0.2 - 0.0796) / 0.2 = 0.602. Front-left/right at +-45 deg: from the rim at
-    # x = 0.0704 cos 45 = 0.0498, (0.15 - 0.0498) / cos 45 = 0.1417 m -> 0.2915.
+    # One ray per sensor (the default). Front sensor: ray from the rim (0.0704, 0) to
+    # x = 0.15 -> 0.0796 m, reading (0.2 - 0.0796) / 0.2 = 0.602. Front-left/right at
+    # +-45 deg: from the rim at x = 0.0704 cos 45 = 0.0498, (0.15 - 0.0498) / cos 45 =
+    # 0.1417 m -> 0.2915.
     r = np.asarray(ir_ranges(wall, facing))
     np.testing.assert_allclose(r[3], 0.15 - R, atol=1e-6)
     np.testing.assert_allclose(r[[2, 4]], (0.15 - R * math.sqrt(0.5)) / math.sqrt(0.5), atol=1e-6)
@@ -212,12 +213,42 @@ def test_ir_ring_on_a_hand_placed_wall():
     np.testing.assert_allclose(s[3], (0.2 - (0.15 - R)) / 0.2, atol=1e-6)
     assert s[3] == pytest.approx(0.602, abs=1e-3) and s[2] == pytest.approx(0.2915, abs=1e-3)
     np.testing.assert_array_equal(s[[0, 1, 5, 6, 7]], 0.0)
+    # Beams of +-20 deg (the position study's): the front's nearest ray is still the one
+    # along the wall's normal; the front-left/right ones' nearest is 25 deg off the
+    # normal, (0.15 - 0.0498) / cos 25 = 0.1106 m -> 0.4471; the sides' nearest ray (70
+    # deg off the normal) meets the wall 0.15 / cos 70 = 0.44 m out, beyond the range.
+    r = np.asarray(ir_ranges(wall, facing, half_angle_deg=20.0))
+    np.testing.assert_allclose(r[3], 0.15 - R, atol=1e-6)
+    near = (0.15 - R * math.sqrt(0.5)) / math.cos(math.radians(25.0))
+    np.testing.assert_allclose(r[[2, 4]], near, atol=1e-6)
+    np.testing.assert_allclose(r[[0, 1, 5, 6, 7]], 0.2)
+    assert float(ir_readings(wall, facing, 0.2, R, 20.0)[2]) == pytest.approx(0.4471, abs=1e-3)
     # Facing +y, the wall is on the right: sensor 5 (right) reads what the front did.
     s = np.asarray(ir_readings(wall, jnp.array([0.0, 0.0, math.pi / 2])))
     assert s[5] == pytest.approx(0.602, abs=1e-3) and s[3] == 0.0
     # Out of range: nothing.
     far = make_scene(segments=[[0.3, -1.0, 0.3, 1.0]])
     assert float(ir_readings(far, facing).max()) == 0.0
+
+
+def test_ir_beam_sees_a_box_beside_the_sensor_axis():
+    # A 2 cm box above the front sensor's axis, x 0.14-0.16, y 0.03-0.05: the ray along
+    # the axis (y = 0) passes under it; the beam's +20 deg ray from the rim (0.0704, 0)
+    # meets its bottom face y = 0.03 at x = 0.0704 + 0.03 / tan 20 = 0.1528 (inside
+    # 0.14-0.16), 0.03 / sin 20 = 0.0877 m out -> reading 0.5615. The +10 deg ray passes
+    # under it (y = 0.0158 at x = 0.16), the front-left beam (25-65 deg from (0.0498,
+    # 0.0498)) over it.
+    box = make_scene(boxes=[[0.14, 0.03, 0.16, 0.05]])
+    facing = jnp.array([0.0, 0.0, 0.0])
+    assert float(ir_readings(box, facing).max()) == 0.0
+    r = np.asarray(ir_ranges(box, facing, half_angle_deg=20.0))
+    np.testing.assert_allclose(r[3], 0.03 / math.sin(math.radians(20.0)), atol=1e-6)
+    np.testing.assert_allclose(np.delete(r, 3), 0.2)
+    assert float(ir_readings(box, facing, half_angle_deg=20.0)[3]) == pytest.approx(
+        0.5615, abs=1e-3
+    )
+    # Half-angle 10 deg: the beam's rays at 0, +-5, +-10 deg all pass under it.
+    assert float(ir_readings(box, facing, half_angle_deg=10.0).max()) == 0.0
 
 
 def test_lidar_in_a_square_room():

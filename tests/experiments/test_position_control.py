@@ -176,13 +176,14 @@ def test_classical_indices_equal_a_direct_computation(study):
     rows = study[3]
     # Villela, no obstacles, the single test target at 178 degrees (index 0).
     env = PositionEnv(continuous=True)
-    direct = _direct_run(env, env.test_params(test_target=0), "villela")["per_target"][0]
+    params = env.test_params(test_target=0, **pc.STUDY_ENV)  # the study's IR beams
+    direct = _direct_run(env, params, "villela")["per_target"][0]
     for k in INDEX_KEYS:
         ours = _value(rows, "one-target", "free", "villela", f"{k}@178")
         assert ours == pytest.approx(direct[k], rel=1e-5), k
     # IPC-Braitenberg among the obstacles, TP1-TP3 in sequence.
     env = PositionEnv(continuous=True, obstacles=True, n_targets=3)
-    ind = _direct_run(env, env.test_params(), "ipc-braitenberg")
+    ind = _direct_run(env, env.test_params(**pc.STUDY_ENV), "ipc-braitenberg")
     per = ind["per_target"]
     for i in range(3):
         ours = _value(rows, "three-targets", "obstacles", "ipc-braitenberg", f"time_tp{i + 1}")
@@ -210,9 +211,12 @@ def test_classical_indices_equal_a_direct_computation(study):
 def test_eval_gives_the_studys_test_protocol(study, cli_main, env_id, controller, arena):
     # `rovernav eval` on a Khepera id runs the study's single-target test protocol: the
     # same reached fraction, time and indices as the study's table row for that method,
-    # through a program of its own (one policy, one arena).
+    # through a program of its own (one policy, one arena), with the study's IR beams.
     rows = study[3]
-    code, out, err = cli_main("eval", "--env", env_id, "--controller", controller, "--json")
+    beam = f"ir_half_angle={pc.STUDY_ENV['ir_half_angle']}"
+    code, out, err = cli_main(
+        "eval", "--env", env_id, "--controller", controller, "--env-set", beam, "--json"
+    )
     assert code == 0, err
     res = json.loads(out)["test_targets"]
     assert len(res["targets_deg"]) == 8 and len(res["per_seed"]) == 1

@@ -102,6 +102,11 @@ def test_cells_trained_with_other_settings_are_refused_untouched(in_process, tmp
         run_cells(changed, out, progress=False, log=lambda s: None)
     after = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
     assert before == after
+    # Or the world of one cell (its env parameters).
+    changed = [dataclasses.replace(CELLS[0], env_params={"density": 0.3}), CELLS[1]]
+    with pytest.raises(UserError, match=f"cell {CELLS[0].name} .* other settings \\(env_params\\)"):
+        run_cells(changed, out, progress=False, log=lambda s: None)
+    assert before == {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
     # The unchanged cells pass the check: nothing to run.
     assert run_cells(CELLS, out, progress=False, log=lambda s: None) == {}
 

@@ -175,6 +175,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from rovernav._compile import jit_once
+from rovernav.envs.sim.sensors import KHEPERA_IV_IR_HALF_ANGLE_DEG
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
 from rovernav.evaluation.policy import Policy
 from rovernav.evaluation.rollout import record_episode, rollout
@@ -254,6 +255,9 @@ ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
         "mirror_gate": True,
     },
 }
+#: The study's world, for every method in both arenas: IR sensors that see a beam of
+#: +-20 degrees (``sim.sensors``; ``docs/design-notes.md``, "The IR beam"), not one ray.
+STUDY_ENV: dict[str, Any] = {"ir_half_angle": KHEPERA_IV_IR_HALF_ANGLE_DEG}
 QUICK_COMMON = {
     "total_steps": 16_000,
     "chunk_steps": 8_000,
@@ -357,6 +361,7 @@ def cells(seeds: int, quick: bool) -> list[Cell]:
             seeds=seeds,
             agent_config={**budget[method], **ARENA_SETTINGS.get((method, arena), {})},
             eval_episodes=TRAIN_EVAL[quick],
+            env_params=dict(STUDY_ENV),
         )
         for method, agent in LEARNED.items()
         for arena in ARENAS
@@ -374,7 +379,7 @@ def eval_env(continuous: bool, n_targets: int):
     from rovernav.envs.position import PositionEnv
 
     env = PositionEnv(continuous=continuous, obstacles=True, n_targets=n_targets)
-    params = env.test_params()
+    params = env.test_params(**STUDY_ENV)
     s = params.scene
     free = s.replace(circle_mask=s.circle_mask & False, box_mask=s.box_mask & False)
     scenes = jax.tree.map(lambda a, b: jnp.stack([a, b]), free, s)  # (arena,) = ARENAS
@@ -690,8 +695,8 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
         t0 = time.perf_counter()
         if source == "classical":
             names = [n for a in ARENAS for n in CLASSICAL[a]]
-            env1, _, _ = eval_env(True, 1)
-            policy = [switch_policy([make_controller(n, env1, env1.default_params) for n in names])]
+            env1, params1, _ = eval_env(True, 1)
+            policy = [switch_policy([make_controller(n, env1, params1) for n in names])]
             which = jnp.asarray([[0, 1], [2, 3]], jnp.int32)  # (arena, controller)
             labels = {a: list(CLASSICAL[a]) for a in ARENAS}
             pparams, continuous = which, True
@@ -745,18 +750,21 @@ def evaluate_methods(out: Path, cell_list: list[Cell], log=print) -> dict[str, A
     return {"rows": rows, "misses": misses, "tours": tours, "walls": walls}
 
 
-def protocol_env(env, n_targets: int):
+def protocol_env(env, n_targets: int, ir_half_angle: float = 0.0):
     """``env``'s arena (its action form, obstacle layout and walls) with ``n_targets``
-    targets, and the test protocol's params (``PositionEnv.test_params``): the env of the
-    paper's test runs of a policy trained on ``env``."""
+    targets, and the test protocol's params (``PositionEnv.test_params``) with the IR beam
+    ``ir_half_angle`` (the trained run's or the controller's env): the env of the paper's
+    test runs of a policy trained on ``env``."""
     from rovernav.envs.position import PositionEnv
 
     obstacles = env.layout if env.layout is not None else False
     test_env = PositionEnv(env.continuous, obstacles, n_targets, wall_half=env.wall_half)
-    return test_env, test_env.test_params()
+    return test_env, test_env.test_params(ir_half_angle=float(ir_half_angle))
 
 
-def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> dict[str, Any]:
+def run_test_protocol(
+    env, policy: Policy, policy_params, n_policies: int, ir_half_angle: float = 0.0
+) -> dict[str, Any]:
     """The paper's test runs of one policy on ``env``'s own arena, as the study runs them
     (``evaluate_methods``): each of the eight 0.95 m test targets (``TEST_BEARINGS_DEG``)
     as its own run from the centre, heading 0, ``TEST_MAX_STEPS`` steps, with time to the
@@ -774,8 +782,8 @@ def run_test_protocol(env, policy: Policy, policy_params, n_policies: int) -> di
     from rovernav.envs.position import SEQUENCE_BEARINGS_DEG, TEST_BEARINGS_DEG
 
     policy, pp, n_policies = _protocol_policy(env, policy, policy_params, n_policies)
-    single, _, params = _protocol_runs(env, policy, pp, 1)
-    tours, _, _ = _protocol_runs(env, policy, pp, 3)
+    single, _, params = _protocol_runs(env, policy, pp, 1, ir_half_angle=ir_half_angle)
+    tours, _, _ = _protocol_runs(env, policy, pp, 3, ir_half_angle=ir_half_angle)
     dt = float(params.dt)
     per_seed = []
     for i in range(n_policies):
@@ -824,18 +832,20 @@ def _protocol_policy(env, policy: Policy, policy_params, n_policies: int):
     return policy, pp, n_policies
 
 
-def _protocol_runs(env, policy: Policy, pp, n_targets: int, keep=trace):
+def _protocol_runs(env, policy: Policy, pp, n_targets: int, keep=trace, ir_half_angle=0.0):
     """The protocol's single-target runs (``n_targets`` 1: one per test target) or its
     tour (3: one run) on ``env``'s own arena (``run_tests``), the test env and its params."""
     from rovernav.envs.position import TEST_BEARINGS_DEG
 
-    test_env, params = protocol_env(env, n_targets)
+    test_env, params = protocol_env(env, n_targets, ir_half_angle)
     scenes = jax.tree.map(lambda a: a[None], params.scene)  # the env's own arena
     n_runs = len(TEST_BEARINGS_DEG) if n_targets == 1 else 1
     return run_tests(test_env, params, scenes, policy, pp, n_runs, keep), test_env, params
 
 
-def recorded_test_run(env, policy: Policy, policy_params, n_policies: int, which: int, target):
+def recorded_test_run(
+    env, policy: Policy, policy_params, n_policies: int, which: int, target, ir_half_angle=0.0
+):
     """One of ``run_test_protocol``'s runs, every state of it (``record_episode``'s record):
     policy ``which`` of the axis (a seed of a run; 0 for a controller, ``policy_params``
     None) driving to test target ``target`` (an index into ``TEST_BEARINGS_DEG``), or the
@@ -846,7 +856,7 @@ def recorded_test_run(env, policy: Policy, policy_params, n_policies: int, which
     the test env, its params (with that target) and the record."""
     policy, pp, _ = _protocol_policy(env, policy, policy_params, n_policies)
     n_targets = 3 if target is None else 1
-    rec, test_env, params = _protocol_runs(env, policy, pp, n_targets, keep=record)
+    rec, test_env, params = _protocol_runs(env, policy, pp, n_targets, record, ir_half_angle)
     rec = jax.tree.map(lambda a: a[0, which, 0 if target is None else target], rec)
     if target is not None:
         params = params.replace(test_target=target)

@@ -56,6 +56,7 @@ class Cell:
     seeds: int  # seeds, trained together
     agent_config: dict[str, Any] = field(default_factory=dict)  # config overrides
     eval_episodes: int = 1000  # fresh scenes of the final greedy evaluation
+    env_params: dict[str, Any] = field(default_factory=dict)  # env parameter overrides
 
     @property
     def name(self) -> str:
@@ -68,6 +69,7 @@ class Cell:
             agent=self.agent,
             seeds=self.seeds,
             agent_config=dict(self.agent_config),
+            env_params=dict(self.env_params),
             eval_episodes=self.eval_episodes,
         )
 
@@ -118,6 +120,8 @@ def check_cells(out: Path, cells: list[Cell]) -> None:
         diff += sorted(
             k for k in ("env_id", "agent", "seeds", "eval_episodes") if have.get(k) != want[k]
         )
+        if have.get("env_params", {}) != want["env_params"]:
+            diff.append("env_params")
         if diff:
             raise UserError(
                 f"cell {c.name} in {out} was trained with other settings ({', '.join(diff)}); "

@@ -46,7 +46,10 @@ Observation Space
       reset;
     * ``ir_i`` in ``[0, 1]``: IR readings, ``(0.2 - r) / 0.2`` for an obstacle at
       ``r < 0.2`` m from sensor i, else 0, sensors ordered back-left, left, front-left,
-      front, front-right, right, back-right, back (``sim.sensors``).
+      front, front-right, right, back-right, back (``sim.sensors``). ``r`` is measured
+      along the sensor's axis, or with ``make_params(ir_half_angle=A)`` (degrees, > 0) to
+      the nearest obstacle in a beam of half-angle A about it, sampled by 5 rays: the
+      position-control study's sensors, A = 20 (``--env-set ir_half_angle=20``).
 
 Rewards
     ``-d^2`` per step (d after the move); ``reward_goal`` (+100) on the step that reaches a
@@ -144,6 +147,8 @@ class PositionParams:
     wheel_speed_max: float = 9.6  # rad/s per wheel (0.2 m/s at the rim)
     body_radius: float = KHEPERA_IV_BODY_RADIUS  # m, for the rays' origins and collisions
     ir_range: float = 0.2  # m, IR range
+    # deg, each IR sensor's beam half-angle; 0 = one ray. Static: it picks the program.
+    ir_half_angle: float = struct.field(pytree_node=False, default=0.0)
     ir_fail: float = 0.97  # IR reading above which the step is a failure, in (0, 1]
     bound: float = 1.1  # m, half side of the square the centre must stay in
     goal_tolerance: float = 0.05  # m, a target is reached when d < this
@@ -262,6 +267,10 @@ class PositionEnv(Env[PositionState, PositionParams]):
                 raise PositionConfigError(f"{name} must be finite, got {getattr(params, name)}")
         if not math.isfinite(float(params.reward_timeout)):
             raise PositionConfigError(f"reward_timeout must be finite, got {params.reward_timeout}")
+        if not 0.0 <= float(params.ir_half_angle) < 90.0:
+            raise PositionConfigError(
+                f"ir_half_angle must be in [0, 90) degrees, got {params.ir_half_angle}"
+            )
         if not 0.0 < float(params.ir_fail) <= 1.0:
             raise PositionConfigError(f"ir_fail must be in (0, 1], got {params.ir_fail}")
         if int(params.max_steps) < 1:
@@ -295,6 +304,11 @@ class PositionEnv(Env[PositionState, PositionParams]):
             n_walls=0 if self.wall_half is None else 4,
             ir_gap=(1.0 - float(params.ir_fail)) * float(params.ir_range),
         )
+
+    def ir(self, params: PositionParams, pose: jax.Array) -> jax.Array:
+        """float32 ``(8,)``: the IR ring's readings at ``pose`` (``sim.sensors``)."""
+        half = float(params.ir_half_angle)  # static (not a pytree leaf)
+        return ir_readings(params.scene, pose, params.ir_range, params.body_radius, half)
 
     def drive(self, params: PositionParams) -> DiffDriveParams:
         """The kinematic parameters inside ``params``."""
@@ -414,7 +428,7 @@ class PositionEnv(Env[PositionState, PositionParams]):
             targets=targets,
             target_index=jnp.int32(0),
             t=jnp.int32(0),
-            ir=ir_readings(params.scene, pose, params.ir_range, params.body_radius),
+            ir=self.ir(params, pose),
         )
         return self.get_obs(state, params), state
 
@@ -433,7 +447,7 @@ class PositionEnv(Env[PositionState, PositionParams]):
     ) -> tuple[jax.Array, PositionState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
         v_cmd, w_cmd = self.command(action, params)
         pose, v, w = step_diff_drive(state.pose, v_cmd, w_cmd, params.dt, self.drive(params))
-        ir = ir_readings(params.scene, pose, params.ir_range, params.body_radius)
+        ir = self.ir(params, pose)
 
         d = jnp.linalg.norm(state.targets[state.target_index] - pose[:2])
         hit = (ir.max() > params.ir_fail) | disc_collides(

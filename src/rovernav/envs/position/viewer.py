@@ -87,8 +87,9 @@ def draw_targets(ax, targets: np.ndarray, current: int | None, tolerance: float)
 
 
 def draw_robot(ax, pose: np.ndarray, ir: np.ndarray | None, params) -> None:
-    """The robot disc, a heading line and the eight IR rays (red = close)."""
-    from matplotlib.patches import Circle
+    """The robot disc, a heading line and the eight IR beams (red = close): each a wedge
+    of the beam's half-angle out to the range read, with its axis drawn."""
+    from matplotlib.patches import Circle, Wedge
 
     x, y, th = (float(v) for v in np.asarray(pose))
     r = float(params.body_radius)
@@ -97,12 +98,16 @@ def draw_robot(ax, pose: np.ndarray, ir: np.ndarray | None, params) -> None:
     if ir is None:
         return
     rng = float(params.ir_range)
+    half = float(params.ir_half_angle)
     for ang, reading in zip(np.deg2rad(KHEPERA_IV_IR_ANGLES_DEG), np.asarray(ir), strict=True):
         a = th + ang
         dist = rng * (1.0 - float(reading)) if reading > 0 else rng
         x0, y0 = x + r * np.cos(a), y + r * np.sin(a)
         colour = (min(1.0, 0.3 + reading), 0.2, 0.2) if reading > 0 else (0.6, 0.6, 0.6)
         ax.plot([x0, x0 + dist * np.cos(a)], [y0, y0 + dist * np.sin(a)], color=colour, lw=0.8)
+        if half > 0:
+            deg = float(np.rad2deg(a))
+            ax.add_patch(Wedge((x0, y0), dist, deg - half, deg + half, color=colour, alpha=0.2))
 
 
 def render_state(env, state, params, path: np.ndarray | None = None, size: int = 400) -> np.ndarray:

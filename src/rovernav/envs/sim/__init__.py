@@ -25,9 +25,12 @@ from rovernav.envs.sim.kinematics import (
     wrap_angle,
 )
 from rovernav.envs.sim.sensors import (
+    IR_BEAM_RAYS,
     KHEPERA_IV_BODY_RADIUS,
     KHEPERA_IV_IR_ANGLES_DEG,
+    KHEPERA_IV_IR_HALF_ANGLE_DEG,
     KHEPERA_IV_IR_RANGE,
+    beam_ranges,
     ir_ranges,
     ir_readings,
     lidar_angles,
@@ -38,6 +41,8 @@ from rovernav.envs.sim.sensors import (
 __all__ = [
     "KHEPERA_IV_BODY_RADIUS",
     "KHEPERA_IV_IR_ANGLES_DEG",
+    "IR_BEAM_RAYS",
+    "KHEPERA_IV_IR_HALF_ANGLE_DEG",
     "KHEPERA_IV_IR_RANGE",
     "DiffDriveParams",
     "Scene",
@@ -53,6 +58,7 @@ __all__ = [
     "pad_scene",
     "polygon_segments",
     "ray_cast",
+    "beam_ranges",
     "ring_ranges",
     "saturate_twist",
     "stack_scenes",

@@ -13,6 +13,15 @@ Khepera IV infrared ring
     which this order matches.) Range 0.2 m; a reading is ``(0.2 - r) / 0.2`` when an
     obstacle is at ``r < 0.2`` m from the sensor, else 0, so 1 means contact
     (REFERENCE.md section 3). Body radius 0.0704 m (140.8 mm diameter).
+
+    A sensor reads one ray along its mounting angle by default (as Webots' and ARGoS'
+    Khepera IV models do), or a beam: a cone of half-angle ``half_angle_deg`` about that
+    angle, sampled by ``IR_BEAM_RAYS`` = 5 rays from the sensor's rim point spread evenly
+    across it, ``r`` the nearest of their hits. A real reflective IR sensor has an emission
+    and reception cone; a single ray reads nothing of a box whose edge lies a millimetre
+    beside it and then the whole box, a jump in the reading as the robot turns by a
+    fraction of a degree. The position-control study uses 20-degree beams
+    (``KHEPERA_IV_IR_HALF_ANGLE_DEG``; ``docs/design-notes.md``, "The IR beam").
 """
 
 from __future__ import annotations
@@ -31,6 +40,10 @@ KHEPERA_IV_IR_ANGLES_DEG = (135.0, 90.0, 45.0, 0.0, -45.0, -90.0, -135.0, 180.0)
 KHEPERA_IV_BODY_RADIUS = 0.0704
 #: Khepera IV IR range (m) as modelled by the paper's environment.
 KHEPERA_IV_IR_RANGE = 0.2
+#: Half-angle (degrees) of the IR beams the position-control study uses (0 = one ray).
+KHEPERA_IV_IR_HALF_ANGLE_DEG = 20.0
+#: Rays that sample each IR beam, spread evenly from -half-angle to +half-angle.
+IR_BEAM_RAYS = 5
 
 
 @jax.jit
@@ -52,16 +65,46 @@ def ring_ranges(
     return ray_cast(scene, rim, world, max_range)
 
 
+@partial(jax.jit, static_argnames=("rays",))
+def beam_ranges(
+    scene: Scene,
+    pose: jax.Array,
+    angles: jax.Array,
+    body_radius: float,
+    max_range: float,
+    half_angle_deg: float | jax.Array,
+    rays: int = IR_BEAM_RAYS,
+) -> jax.Array:
+    """Distances (m) seen by beam sensors on the rim of a disc robot at ``pose``.
+
+    Like ``ring_ranges``, but each sensor casts ``rays`` rays (static) from its rim point,
+    spread evenly over ``[-half_angle_deg, +half_angle_deg]`` degrees (traced) about its
+    mounting angle, and returns the nearest hit: float32 ``(S,)`` in ``[0, max_range]``.
+    With ``half_angle_deg = 0`` every ray is the mounting ray (``ring_ranges``' value).
+    """
+    world = pose[2] + jnp.asarray(angles, jnp.float32)
+    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    half = jnp.asarray(half_angle_deg, jnp.float32)
+    spread = jnp.deg2rad(jnp.linspace(-half, half, rays, dtype=jnp.float32))
+    directions = world[:, None] + spread[None, :]
+    origins = jnp.broadcast_to(rim[:, None, :], directions.shape + (2,))
+    return ray_cast(scene, origins, directions, max_range).min(axis=-1)
+
+
 def ir_ranges(
     scene: Scene,
     pose: jax.Array,
     ir_range: float = KHEPERA_IV_IR_RANGE,
     body_radius: float = KHEPERA_IV_BODY_RADIUS,
+    half_angle_deg: float = 0.0,
 ) -> jax.Array:
     """float32 ``(8,)``: distance (m) from each Khepera IV IR sensor to the nearest
-    obstacle, ``ir_range`` when nothing is in range."""
+    obstacle on its ray (``half_angle_deg`` 0) or in its beam (``beam_ranges``), ``ir_range``
+    when nothing is in range. ``half_angle_deg`` is a Python float: it picks the program."""
     angles = jnp.deg2rad(jnp.asarray(KHEPERA_IV_IR_ANGLES_DEG, jnp.float32))
-    return ring_ranges(scene, pose, angles, body_radius, ir_range)
+    if float(half_angle_deg) == 0.0:
+        return ring_ranges(scene, pose, angles, body_radius, ir_range)
+    return beam_ranges(scene, pose, angles, body_radius, ir_range, float(half_angle_deg))
 
 
 def ir_readings(
@@ -69,10 +112,12 @@ def ir_readings(
     pose: jax.Array,
     ir_range: float = KHEPERA_IV_IR_RANGE,
     body_radius: float = KHEPERA_IV_BODY_RADIUS,
+    half_angle_deg: float = 0.0,
 ) -> jax.Array:
     """float32 ``(8,)`` in [0, 1]: ``(ir_range - r) / ir_range`` for an obstacle at
-    ``r < ir_range`` m, 0 when none (1 = touching)."""
-    r = ir_ranges(scene, pose, ir_range, body_radius)
+    ``r < ir_range`` m on a sensor's ray or in its beam (``ir_ranges``), 0 when none
+    (1 = touching)."""
+    r = ir_ranges(scene, pose, ir_range, body_radius, half_angle_deg)
     return jnp.where(r < ir_range, (ir_range - r) / ir_range, 0.0).astype(jnp.float32)
 
 
