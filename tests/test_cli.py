@@ -429,6 +429,14 @@ BAD = [
         "critic",
     ),
     (["train", "rovernav/KheperaPositionContinuous-v0", "dqn-khepera"], "discrete action space"),
+    (
+        ["train", "rovernav/KheperaPosition-v0", "dqn", "--env-set", "ir_half_angle=90"],
+        "ir_half_angle must be in [0, 90) degrees, got 90.0",
+    ),
+    (
+        ["render", "--run", "runs/a", "--env-set", "ir_half_angle=20", "--out", "x.gif"],
+        "--env-set goes with --env; a --run is rendered on its own env",
+    ),
     (["train", ENV, "dqn", "--bogus"], "Unrecognized"),
     # A flag's value of the wrong type: the flag, the type in words and the value, whole.
     (

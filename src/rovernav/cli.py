@@ -103,6 +103,9 @@ class Render:
     """Which trained seed acts, and the scene's key."""
     fps: float = 4.0
     """Frames per second of the GIF (> 0)."""
+    env_set: tuple[str, ...] = ()
+    """Env parameter overrides, key=value (with --env; e.g. ir_half_angle=20, the
+    position study's IR beams)."""
     tour: bool = False
     """Khepera ids: drive the paper's TP1-TP3 tour from the centre (its test run) instead of
     an episode of the env."""
@@ -533,6 +536,8 @@ def cmd_render(a: Render) -> int:
         raise CliError(f"--out {a.out} is not empty; name a new or empty folder for the frames")
     _check_source(a.run, a.controller, a.env)
     target = _test_target(a.target, a.tour)
+    if a.run is not None and a.env_set:
+        raise CliError("--env-set goes with --env; a --run is rendered on its own env")
     if a.run is not None:
         run, state, _ = load_run(a.run)
         _check_run_env(a.env, a.run, run.rc.env_id)
@@ -542,7 +547,7 @@ def cmd_render(a: Render) -> int:
         policy = run.agent.policy()
         seed_params, n_seeds, which = state.params, run.rc.seeds, a.seed
     else:
-        env, params, policy = _controller(a.env, a.controller, {})
+        env, params, policy = _controller(a.env, a.controller, _env_overrides(None, a.env_set))
         seed_params, n_seeds, which = None, 1, 0
     if a.tour or target is not None:
         if not _is_position_env(env):

@@ -313,6 +313,13 @@ def test_recorded_test_run_is_the_run_the_protocol_timed():
     tour = res["per_seed"][1]["tour"]
     assert tour["done"] and bool(rec["success"]) and not bool(rec["collision"])
     assert int(rec["steps"]) * float(params.dt) == pytest.approx(tour["total_time"])
+    # With the study's IR beams both take the beam: IPC-Braitenberg at 135 degrees.
+    beam = pc.run_test_protocol(env, policy, pp, 2, ir_half_angle=20.0)
+    _, params, rec = pc.recorded_test_run(env, policy, pp, 2, 1, 1, ir_half_angle=20.0)
+    assert float(params.ir_half_angle) == 20.0
+    t = beam["per_seed"][1]["targets"][1]["time"]
+    assert int(rec["steps"]) * float(params.dt) == pytest.approx(t)
+    assert t != pytest.approx(res["per_seed"][1]["targets"][1]["time"])  # the beam tells
 
 
 def test_separate_runs_are_the_authors_three_target_form(study):

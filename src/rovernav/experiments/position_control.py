@@ -17,6 +17,11 @@ heading 0, 2,000-step limit = 100 s), through the one rollout path
   (``TEST_BEARINGS_DEG``) as a separate run from the start;
 * **three targets**: TP1-TP3 (178, 135, 45 degrees on that circle) in sequence.
 
+Every method, in training and in the test runs, senses through IR beams of +-20 degrees
+(``STUDY_ENV``: ``ir_half_angle = 20``, each sensor the nearest of 5 rays across its
+beam), not the env's default single ray: ``docs/design-notes.md`` ("IR beams") says why
+and ``docs/results.md`` (session 39) gives the whole study both ways.
+
 For every run the time to reach the target and IAE, ISE, ITAE, ITSE of the distance error
 d(t) (``evaluation.indices``) are computed; the tables give the paper's figure beside ours
 (mean and 95 % bootstrap CI over seeds for the learned agents). A target counts as reached
