@@ -500,6 +500,9 @@ def test_each_arena_is_driven_by_its_own_policy():
     assert n[("ddpg", "obstacles")] == 4 and n[("ddpg", "free")] == 1
     assert n[("dqn-khepera", "free")] == 3 and n[("dqn-khepera", "obstacles")] == 3
     assert "n-step targets: DQN 3 in the free arena, DQN 3 in the obstacle arena, DDPG 4" in line
+    # ... and every cell's world has the study's IR beams, which the line names too.
+    assert all(c.env_params == {"ir_half_angle": 20.0} for c in pc.cells(2, True))
+    assert "IR beams of +-20 degrees, 5 rays a sensor" in line
     # ... and DDPG's noise that decays in both arenas, which the report's line names.
     decay = {(c.agent, c.table): c.agent_config.get("noise_final") for c in pc.cells(2, False)}
     assert decay == {

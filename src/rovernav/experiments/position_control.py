@@ -261,7 +261,7 @@ ARENA_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
     },
 }
 #: The study's world, for every method in both arenas: IR sensors that see a beam of
-#: +-20 degrees (``sim.sensors``; ``docs/design-notes.md``, "The IR beam"), not one ray.
+#: +-20 degrees (``sim.sensors``; ``docs/design-notes.md``, "IR beams"), not one ray.
 STUDY_ENV: dict[str, Any] = {"ir_half_angle": KHEPERA_IV_IR_HALF_ANGLE_DEG}
 QUICK_COMMON = {
     "total_steps": 16_000,
@@ -1304,7 +1304,9 @@ def budget_line(quick: bool) -> str:
         f"{noise or 'none'} "
         "(the authors': 512 wide, batch 32, 800,000 steps and updates, every period, no "
         "margin, plain networks, one-step targets, constant noise; why the study differs: "
-        "experiments/position_control.py)."
+        "experiments/position_control.py). Every method senses through IR beams of "
+        f"+-{STUDY_ENV['ir_half_angle']:g} degrees, 5 rays a sensor (the env's default: one "
+        'ray; docs/design-notes.md, "IR beams").'
     )
 
 

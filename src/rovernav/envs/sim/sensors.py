@@ -21,7 +21,7 @@ Khepera IV infrared ring
     and reception cone; a single ray reads nothing of a box whose edge lies a millimetre
     beside it and then the whole box, a jump in the reading as the robot turns by a
     fraction of a degree. The position-control study uses 20-degree beams
-    (``KHEPERA_IV_IR_HALF_ANGLE_DEG``; ``docs/design-notes.md``, "The IR beam").
+    (``KHEPERA_IV_IR_HALF_ANGLE_DEG``; ``docs/design-notes.md``, "IR beams").
 """
 
 from __future__ import annotations
