@@ -117,11 +117,8 @@ def check_cells(out: Path, cells: list[Cell]) -> None:
         want = _as_json(c.run_config().to_json())
         saved_agent = have.get("agent_config", {})
         diff = sorted(k for k, v in want["agent_config"].items() if saved_agent.get(k) != v)
-        diff += sorted(
-            k for k in ("env_id", "agent", "seeds", "eval_episodes") if have.get(k) != want[k]
-        )
-        if have.get("env_params", {}) != want["env_params"]:
-            diff.append("env_params")
+        top = ("env_id", "agent", "seeds", "eval_episodes", "env_params")
+        diff += sorted(k for k in top if have.get(k) != want[k])
         if diff:
             raise UserError(
                 f"cell {c.name} in {out} was trained with other settings ({', '.join(diff)}); "

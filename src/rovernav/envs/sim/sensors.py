@@ -46,6 +46,14 @@ KHEPERA_IV_IR_HALF_ANGLE_DEG = 20.0
 IR_BEAM_RAYS = 5
 
 
+def _rim_points(pose: jax.Array, angles: jax.Array, body_radius: float):
+    """World directions ``(S,)`` of sensors mounted at ``angles`` on a disc robot at
+    ``pose``, and their points ``(S, 2)`` on its rim, where their rays start."""
+    world = pose[2] + jnp.asarray(angles, jnp.float32)
+    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    return world, rim
+
+
 @jax.jit
 def ring_ranges(
     scene: Scene,
@@ -60,8 +68,7 @@ def ring_ranges(
     ``body_radius`` from the centre along its angle. Returns float32 ``(S,)`` in
     ``[0, max_range]``.
     """
-    world = pose[2] + jnp.asarray(angles, jnp.float32)
-    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    world, rim = _rim_points(pose, angles, body_radius)
     return ray_cast(scene, rim, world, max_range)
 
 
@@ -82,8 +89,7 @@ def beam_ranges(
     mounting angle, and returns the nearest hit: float32 ``(S,)`` in ``[0, max_range]``.
     With ``half_angle_deg = 0`` every ray is the mounting ray (``ring_ranges``' value).
     """
-    world = pose[2] + jnp.asarray(angles, jnp.float32)
-    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    world, rim = _rim_points(pose, angles, body_radius)
     half = jnp.asarray(half_angle_deg, jnp.float32)
     spread = jnp.deg2rad(jnp.linspace(-half, half, rays, dtype=jnp.float32))
     directions = world[:, None] + spread[None, :]
