@@ -86,6 +86,25 @@ def test_aggregate_mean_iqm_and_ci():
     assert aggregate([])["n"] == 0
 
 
+def test_difference_of_means_and_its_unpaired_bootstrap_ci_by_hand():
+    from rovernav.evaluation.stats import difference
+
+    # a = (0, 2) resampled: mean 0, 1 or 2 with chances 1/4, 1/2, 1/4, so the 2.5 and 97.5
+    # percentiles are 0 and 2; b, one deterministic value, is held: difference in [-1, +1].
+    d = difference([0.0, 2.0, float("nan")], [1.0])
+    assert d["value"] == pytest.approx(0.0)
+    assert d["ci_low"] == pytest.approx(-1.0) and d["ci_high"] == pytest.approx(1.0)
+    # Both sides resampled on their own: (1, 3) - (0, 0) is +2 [+1, +3].
+    d = difference([1.0, 3.0], [0.0, 0.0])
+    assert d["value"] == pytest.approx(2.0)
+    assert (d["ci_low"], d["ci_high"]) == (pytest.approx(1.0), pytest.approx(3.0))
+    # Spread on both sides widens the CI beyond either side's alone.
+    one, both = difference([1.0, 3.0], [0.0]), difference([1.0, 3.0], [-1.0, 1.0])
+    assert both["ci_low"] < one["ci_low"] and both["ci_high"] > one["ci_high"]
+    assert np.isnan(difference([], [1.0])["value"])
+    assert np.isnan(difference([1.0], [float("nan")])["ci_low"])
+
+
 def test_interquartile_mean_by_hand_and_as_rliable():
     from rliable import metrics
 

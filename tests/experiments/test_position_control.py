@@ -402,12 +402,23 @@ def test_ordering_lines_check_the_papers_ordering_per_metric():
         rows.append(_row("one-target", "free", m, "reached", 0, v))
     lines = pc.ordering_lines(rows)
     first = next(x for x in lines if x.startswith("- one-target, free arena"))
-    assert "time 1.00 / 3.00 / 5.00 (IPC) holds" in first
-    assert "ISE 1.00 / 3.00 / 2.50 (Villela) does not hold" in first
+    assert "time 1.00 / 3.00 / 5.00 (IPC) holds;" in first
+    # The failing comparison with its 95 % CI over the seeds: DQN's seeds (2, 4) resampled
+    # give means 2, 3, 4 (chances 1/4, 1/2, 1/4), Villela's one run is held: 3 - 2.5 = +0.5,
+    # CI [-0.5, +1.5], which includes 0.
+    ise = "ISE 1.00 / 3.00 / 2.50 (Villela) does not hold, DQN - Villela +0.50 [-0.50, +1.50];"
+    assert ise in first
     assert "Holds on 4 of 5" in first and "DQN 50 % of targets" in first
     # Tables with no learned rows (say, an untrained arena): never "holds".
     other = next(x for x in lines if x.startswith("- three-targets, obstacle arena"))
     assert "Holds on 0 of 5" in other
+    # The 4 lines that hold all clear the spread: DDPG - DQN is -2 [-3, -1] and DQN - IPC
+    # -2 [-3, -1]. Of the 1 + 5 x 5 = 26 that do not, the ISE line fails within it; the 25
+    # of the tables without learned rows have no difference to resample.
+    assert lines[-1].startswith(
+        "- Beyond the seeds' spread? Of the 4 lines that hold, 4 hold with the 95 % bootstrap"
+    ), lines[-1]
+    assert "of the 26 that do not, 1 fail within the spread" in lines[-1]
 
 
 def test_a_tour_that_collides_keeps_the_legs_it_finished():

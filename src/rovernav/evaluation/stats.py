@@ -59,3 +59,22 @@ def aggregate(values, reps: int = REPS, seed: int = 0) -> dict[str, float]:
     mean, iqm = (float(v) for v in points["x"])
     lo, hi = (float(v) for v in cis["x"][:, 0])
     return {"mean": mean, "iqm": iqm, "ci_low": lo, "ci_high": hi, "n": n}
+
+
+def difference(a, b, reps: int = REPS, seed: int = 0) -> dict[str, float]:
+    """``mean(a) - mean(b)`` over each side's finite values and its 95 % percentile-bootstrap
+    CI, each side's values resampled on their own (unpaired: two agents' seeds are
+    different runs; a side of one value, a deterministic controller's, is held fixed).
+    NaN where either side has no finite value."""
+    x, y = (np.asarray(v, np.float64).ravel() for v in (a, b))
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if x.size == 0 or y.size == 0:
+        nan = float("nan")
+        return {"value": nan, "ci_low": nan, "ci_high": nan}
+    rng = np.random.default_rng(seed)
+
+    def means(v):
+        return v[rng.integers(0, v.size, (reps, v.size))].mean(axis=1)
+
+    lo, hi = np.percentile(means(x) - means(y), [2.5, 97.5])
+    return {"value": float(x.mean() - y.mean()), "ci_low": float(lo), "ci_high": float(hi)}

@@ -1065,6 +1065,9 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
     g = report.group(rows)
     metrics = ("time", *PAPER_INDEX_ORDER)
     lines = []
+    # Lines that hold, and of them those beyond the seeds' spread; lines that do not, and of
+    # them those within it.
+    holds = clear = short = noise = 0
     for task in (*TASKS, SEPARATE):
         for arena in ARENAS:
             means = {
@@ -1079,9 +1082,24 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                 d, q, c = means["ddpg", k], means["dqn", k], means[best, k]
                 ok = bool(d <= q < c)  # False when any is NaN
                 held += ok
+                holds += ok
+                diffs = _differences(g, (task, arena), k, best)
+                why = ""
+                if ok:
+                    clear += all(x["clear"] for x in diffs)
+                else:
+                    failing = [x for x in diffs if x["fails"]]
+                    short += 1
+                    noise += bool(failing) and all(
+                        x["ci_low"] <= 0.0 <= x["ci_high"] for x in failing
+                    )
+                    why = "".join(
+                        f", {x['what']} {x['value']:+.2f} [{x['ci_low']:+.2f}, {x['ci_high']:+.2f}]"
+                        for x in failing
+                    )
                 parts.append(
                     f"{k.upper() if k != 'time' else 'time'} {d:.2f} / {q:.2f} / {c:.2f} "
-                    f"({LABEL[best]}) {'holds' if ok else 'does not hold'}"
+                    f"({LABEL[best]}) {'holds' if ok else 'does not hold'}{why}"
                 )
             key, what = {
                 "one-target": ("reached", "targets"),
@@ -1099,7 +1117,38 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                 extra = (_paired_time(g, arena), _learned_per_target(g, arena))
                 line += "".join(f" {x}" for x in extra if x)
             lines.append(line)
+    lines.append(
+        f"- Beyond the seeds' spread? Of the {holds} lines that hold, {clear} hold with the "
+        "95 % bootstrap CIs over the seeds of both differences, DDPG - DQN and DQN - the "
+        "best classical controller (whose runs are deterministic), at or below 0; of the "
+        f"{short} that do not, {noise} fail within the spread (the CI of each failing "
+        "difference, printed beside it, includes 0)."
+    )
     return lines
+
+
+def _differences(g, where: tuple[str, str], k: str, best: str) -> list[dict[str, Any]]:
+    """The two comparisons of ``DDPG <= DQN < best`` on metric ``k``: the difference of
+    means (``DDPG - DQN``, ``DQN - best``) and its 95 % bootstrap CI over the seeds
+    (``stats.difference``), whether it fails on the means (``fails``) and whether its CI
+    lies on the paper's side of 0 (``clear``). A side with no finite value (a table with
+    no learned rows) gives a NaN difference, which neither fails nor clears."""
+    from rovernav.evaluation.stats import difference
+
+    side = {m: g.get((*where, m, k), []) for m in ("ddpg", "dqn", best)}
+    out = []
+    for a, b, strict in (("ddpg", "dqn", False), ("dqn", best, True)):
+        x = difference(side[a], side[b])
+        v, hi = x["value"], x["ci_high"]
+        out.append(
+            {
+                "what": f"{LABEL[a]} - {LABEL[b]}",
+                **x,
+                "fails": bool(v >= 0.0 if strict else v > 0.0),
+                "clear": bool(hi < 0.0 if strict else hi <= 0.0),
+            }
+        )
+    return out
 
 
 def _target_times(g, arena: str, method: str) -> list[list[float]]:
