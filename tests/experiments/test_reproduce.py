@@ -302,7 +302,7 @@ def test_paper_claims_checked_by_hand():
         "10x10",
         {
             "dqn-her": {"highest": [0.9, 0.9], "average": [0.5]},
-            "dqn-shape": {"highest": [0.8, 0.9], "average": [0.5]},
+            "dqn-shape": {"highest": [0.8, 0.9], "average": [0.4, 0.6]},
             "dqn": {"highest": [0.1], "average": [0.1]},
         },
     ) + rows(
@@ -318,12 +318,18 @@ def test_paper_claims_checked_by_hand():
     lines = gdh_dqn.ordering_lines(r, cl)
     assert lines == [
         "- single-goal 10x10, highest: DQN-HER 90.0 > DQN-SHAPE 85.0 > DQN 10.0: holds",
-        "- single-goal 10x10, average: DQN-HER 50.0 > DQN-SHAPE 50.0 > DQN 10.0: **does not hold**",
+        # The failing pair with its CI: DQN-SHAPE's seeds (0.4, 0.6) resampled give means
+        # 0.4, 0.5, 0.6 (chances 1/4, 1/2, 1/4), DQN-HER's one seed is held.
+        "- single-goal 10x10, average: DQN-HER 50.0 > DQN-SHAPE 50.0 > DQN 10.0: **does not hold** "
+        "(DQN-HER - DQN-SHAPE +0.0 points, 95 % CI over the seeds [-10.0, +10.0])",
         "- multi-goal 20x20, highest: GDH-DQN 80.0 >= H-DQN 80.0 >= DQN-HER 50.0: holds",
         "- multi-goal 20x20, collision_at_best: GDH-DQN 1.0, H-DQN 20.0, DQN-HER 0.0: "
-        "GDH-DQN lowest **does not hold**",
+        "GDH-DQN lowest **does not hold** (GDH-DQN - DQN-HER +1.0 points, 95 % CI over the "
+        "seeds [+1.0, +1.0])",
         "- multi-goal 20x20: GDH-DQN greedy success 75.0 % against the paper's highest 93 %: "
         "short by 18.0 points",
+        "- Of the 2 orderings above that do not hold, 1 fail within the seeds' spread: the 95 % "
+        "CI of each failing difference includes 0.",
     ]
 
 

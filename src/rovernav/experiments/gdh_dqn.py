@@ -27,7 +27,7 @@ from rovernav.evaluation.curves import (
     seed_outcomes,
 )
 from rovernav.evaluation.curves import success_curve as _success_curve
-from rovernav.evaluation.stats import finite_mean
+from rovernav.evaluation.stats import difference, finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
@@ -319,6 +319,25 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
     def verdict(ok: bool) -> str:
         return "holds" if ok else "**does not hold**"
 
+    short = noise = 0  # claims that do not hold; of them, those within the seeds' spread
+
+    def failing(table, size, metric, pairs) -> str:
+        """Each failing pair ``a`` against ``b`` as ``a - b`` in points with its 95 %
+        bootstrap CI over the seeds (``stats.difference``); counts the claim."""
+        nonlocal short, noise
+        texts, within = [], True
+        for a, b in pairs:
+            d = difference(*(g.get((table, size, x, metric), []) for x in (a, b)))
+            within &= d["ci_low"] <= 0.0 <= d["ci_high"]
+            lo, hi = 100 * d["ci_low"], 100 * d["ci_high"]
+            texts.append(
+                f"{a.upper()} - {b.upper()} {100 * d['value']:+.1f} points, "
+                f"95 % CI over the seeds [{lo:+.1f}, {hi:+.1f}]"
+            )
+        short += 1
+        noise += within
+        return f" ({'; '.join(texts)})"
+
     sizes: dict[str, list[str]] = {t: [] for t in ORDER}
     for c in cell_list:
         if size_of(c.env_id) not in sizes[c.table]:
@@ -332,18 +351,26 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
                 v = [mean(table, size, a, metric) for a in order]
                 if not np.all(np.isfinite(v)):
                     continue
-                ok = all((a > b) if strict else (a >= b) for a, b in zip(v, v[1:], strict=False))
+                bad = [
+                    (order[i], order[i + 1])
+                    for i in range(len(v) - 1)
+                    if not ((v[i] > v[i + 1]) if strict else (v[i] >= v[i + 1]))
+                ]
                 chain = sign.join(named(order, v))
-                lines.append(f"- {table} {size}, {metric}: {chain}: {verdict(ok)}")
+                why = failing(table, size, metric, bad) if bad else ""
+                lines.append(f"- {table} {size}, {metric}: {chain}: {verdict(not bad)}{why}")
             if table != "multi-goal":
                 continue
             for metric in ("collision_at_best", "timeout_at_best"):
                 v = [mean(table, size, a, metric) for a in order]
                 if not np.all(np.isfinite(v)):
                     continue
-                ok = v[0] <= min(v[1:])
+                bad = [(order[0], a) for a, x in zip(order[1:], v[1:], strict=True) if v[0] > x]
                 each = ", ".join(named(order, v))
-                lines.append(f"- {table} {size}, {metric}: {each}: GDH-DQN lowest {verdict(ok)}")
+                why = failing(table, size, metric, bad) if bad else ""
+                lines.append(
+                    f"- {table} {size}, {metric}: {each}: GDH-DQN lowest {verdict(not bad)}{why}"
+                )
             ours = mean(table, size, "gdh-dqn", "greedy_success")
             paper = PAPER.get((table, size, "gdh-dqn"), {}).get("highest")
             if np.isfinite(ours) and paper is not None:
@@ -353,6 +380,11 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
                     f"- {table} {size}: GDH-DQN greedy success {100 * ours:.1f} % against the "
                     f"paper's highest {paper:g} %: {tail}"
                 )
+    if short:
+        lines.append(
+            f"- Of the {short} orderings above that do not hold, {noise} fail within the "
+            "seeds' spread: the 95 % CI of each failing difference includes 0."
+        )
     return lines
 
 
