@@ -112,7 +112,11 @@ study, 4 seeds (0-3), the same seeds both ways, ``rovernav reproduce position-co
 arena 32 of 32 test targets either way, 19.90 s per target against 19.57 s and 1 of 4
 TP1-TP3 tours against 4 of 4; obstacle arena 28 of 32 against 24 of 32 and 2 of 4 tours
 against 0, but 27.12 s per target reached against 23.19 s (seed 0: 45.47 s). Mixed, so
-the study keeps both off.
+the study keeps both off. Again with the study's IR beams (2026-12-24, 10 seeds,
+``inward_clip`` alone in both arenas; ``docs/results.md``, session 40): the two seeds of
+``results/s39/pc39`` that ended with v = 0 for every input learn, 74 and 71 of 80 test
+targets reached against 72 and 65, but the saved seeds are slow ones: 19.25 / 21.49 s per
+target against 19.22 / 20.68 s, and 10 of the report's 30 ordering lines against 21.
 
 Decaying exploration noise (``noise_final``, ``noise_fraction``; off by default: the
 authors' noise is constant; on in the study's obstacle arena, 0.3 -> 0.05 over the first
