@@ -324,12 +324,17 @@ def test_paper_claims_checked_by_hand():
         "(DQN-HER - DQN-SHAPE +0.0 points, 95 % CI over the seeds [-10.0, +10.0])",
         "- multi-goal 20x20, highest: GDH-DQN 80.0 >= H-DQN 80.0 >= DQN-HER 50.0: holds",
         "- multi-goal 20x20, collision_at_best: GDH-DQN 1.0, H-DQN 20.0, DQN-HER 0.0: "
-        "GDH-DQN lowest **does not hold** (GDH-DQN - DQN-HER +1.0 points, 95 % CI over the "
-        "seeds [+1.0, +1.0])",
+        "GDH-DQN lowest **does not hold** (DQN-HER - GDH-DQN -1.0 points, 95 % CI over the "
+        "seeds [-1.0, -1.0])",
         "- multi-goal 20x20: GDH-DQN greedy success 75.0 % against the paper's highest 93 %: "
         "short by 18.0 points",
-        "- Of the 2 orderings above that do not hold, 1 fail within the seeds' spread: the 95 % "
-        "CI of each failing difference includes 0.",
+        # Of the two claims that hold, the single-goal highest does not clear the spread
+        # (DQN-SHAPE's seeds 0.8, 0.9 against DQN-HER's 0.9: +5 points [+0, +10], not > 0);
+        # multi-goal highest does (+0 [0, 0] is >= 0, and +30 [30, 30]).
+        "- Beyond the seeds' spread? Of the 2 orderings above that hold, 1 hold with the 95 % "
+        "bootstrap CI over the seeds of every difference on the claimed side of 0; of the 2 "
+        "that do not, 1 fail within the spread (the CI of each failing difference, printed "
+        "beside it, includes 0).",
     ]
 
 

@@ -319,24 +319,35 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
     def verdict(ok: bool) -> str:
         return "holds" if ok else "**does not hold**"
 
-    short = noise = 0  # claims that do not hold; of them, those within the seeds' spread
+    # Claims that hold, and of them those beyond the seeds' spread; claims that do not, and
+    # of them those within it.
+    holds = clear = short = noise = 0
 
-    def failing(table, size, metric, pairs) -> str:
-        """Each failing pair ``a`` against ``b`` as ``a - b`` in points with its 95 %
-        bootstrap CI over the seeds (``stats.difference``); counts the claim."""
-        nonlocal short, noise
-        texts, within = [], True
+    def check(table, size, metric, pairs, strict: bool) -> tuple[bool, str]:
+        """Each pair ``(a, b)`` claims ``a > b`` (``strict``) or ``a >= b`` on the means;
+        ``a - b`` and its 95 % bootstrap CI over the seeds (``stats.difference``) say
+        whether a claim that holds clears the seeds' spread (every pair's CI on its side
+        of 0) and whether one that does not fails within it (every failing pair's CI
+        includes 0). Returns whether it holds and the failing pairs' text."""
+        nonlocal holds, clear, short, noise
+        texts, beyond, within = [], True, True
         for a, b in pairs:
             d = difference(*(g.get((table, size, x, metric), []) for x in (a, b)))
-            within &= d["ci_low"] <= 0.0 <= d["ci_high"]
-            lo, hi = 100 * d["ci_low"], 100 * d["ci_high"]
-            texts.append(
-                f"{a.upper()} - {b.upper()} {100 * d['value']:+.1f} points, "
-                f"95 % CI over the seeds [{lo:+.1f}, {hi:+.1f}]"
-            )
+            v, lo, hi = (100 * d[k] for k in ("value", "ci_low", "ci_high"))
+            beyond &= lo > 0.0 if strict else lo >= 0.0
+            if (v <= 0.0) if strict else (v < 0.0):
+                within &= lo <= 0.0 <= hi
+                texts.append(
+                    f"{a.upper()} - {b.upper()} {v:+.1f} points, "
+                    f"95 % CI over the seeds [{lo:+.1f}, {hi:+.1f}]"
+                )
+        if not texts:
+            holds += 1
+            clear += beyond
+            return True, ""
         short += 1
         noise += within
-        return f" ({'; '.join(texts)})"
+        return False, f" ({'; '.join(texts)})"
 
     sizes: dict[str, list[str]] = {t: [] for t in ORDER}
     for c in cell_list:
@@ -351,25 +362,21 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
                 v = [mean(table, size, a, metric) for a in order]
                 if not np.all(np.isfinite(v)):
                     continue
-                bad = [
-                    (order[i], order[i + 1])
-                    for i in range(len(v) - 1)
-                    if not ((v[i] > v[i + 1]) if strict else (v[i] >= v[i + 1]))
-                ]
                 chain = sign.join(named(order, v))
-                why = failing(table, size, metric, bad) if bad else ""
-                lines.append(f"- {table} {size}, {metric}: {chain}: {verdict(not bad)}{why}")
+                pairs = list(zip(order, order[1:], strict=False))
+                ok, why = check(table, size, metric, pairs, strict)
+                lines.append(f"- {table} {size}, {metric}: {chain}: {verdict(ok)}{why}")
             if table != "multi-goal":
                 continue
             for metric in ("collision_at_best", "timeout_at_best"):
                 v = [mean(table, size, a, metric) for a in order]
                 if not np.all(np.isfinite(v)):
                     continue
-                bad = [(order[0], a) for a, x in zip(order[1:], v[1:], strict=True) if v[0] > x]
                 each = ", ".join(named(order, v))
-                why = failing(table, size, metric, bad) if bad else ""
+                # GDH-DQN lowest: every other agent's rate >= GDH-DQN's.
+                ok, why = check(table, size, metric, [(a, order[0]) for a in order[1:]], False)
                 lines.append(
-                    f"- {table} {size}, {metric}: {each}: GDH-DQN lowest {verdict(not bad)}{why}"
+                    f"- {table} {size}, {metric}: {each}: GDH-DQN lowest {verdict(ok)}{why}"
                 )
             ours = mean(table, size, "gdh-dqn", "greedy_success")
             paper = PAPER.get((table, size, "gdh-dqn"), {}).get("highest")
@@ -380,10 +387,12 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
                     f"- {table} {size}: GDH-DQN greedy success {100 * ours:.1f} % against the "
                     f"paper's highest {paper:g} %: {tail}"
                 )
-    if short:
+    if holds or short:
         lines.append(
-            f"- Of the {short} orderings above that do not hold, {noise} fail within the "
-            "seeds' spread: the 95 % CI of each failing difference includes 0."
+            f"- Beyond the seeds' spread? Of the {holds} orderings above that hold, {clear} "
+            "hold with the 95 % bootstrap CI over the seeds of every difference on the "
+            f"claimed side of 0; of the {short} that do not, {noise} fail within the spread "
+            "(the CI of each failing difference, printed beside it, includes 0)."
         )
     return lines
 
