@@ -184,7 +184,7 @@ from rovernav.envs.sim.sensors import KHEPERA_IV_IR_HALF_ANGLE_DEG
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
 from rovernav.evaluation.policy import Policy
 from rovernav.evaluation.rollout import record_episode, rollout
-from rovernav.evaluation.stats import finite_mean
+from rovernav.evaluation.stats import difference, finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
@@ -1133,8 +1133,6 @@ def _differences(g, where: tuple[str, str], k: str, best: str) -> list[dict[str,
     (``stats.difference``), whether it fails on the means (``fails``) and whether its CI
     lies on the paper's side of 0 (``clear``). A side with no finite value (a table with
     no learned rows) gives a NaN difference, which neither fails nor clears."""
-    from rovernav.evaluation.stats import difference
-
     side = {m: g.get((*where, m, k), []) for m in ("ddpg", "dqn", best)}
     out = []
     for a, b, strict in (("ddpg", "dqn", False), ("dqn", best, True)):
