@@ -105,6 +105,26 @@ def test_difference_of_means_and_its_unpaired_bootstrap_ci_by_hand():
     assert np.isnan(difference([1.0], [float("nan")])["ci_low"])
 
 
+def test_claim_holds_fails_or_clears_the_spread_by_hand():
+    from rovernav.evaluation.stats import claim
+
+    # (1, 3) against (0, 0): +2 [+1, +3], wholly above 0.
+    c = claim([1.0, 3.0], [0.0, 0.0], strict=True)
+    assert c["holds"] and c["beyond"] and not c["fails"] and not c["within"]
+    # The same data with lower better: it fails, and beyond the spread (0 not in the CI).
+    c = claim([1.0, 3.0], [0.0, 0.0], strict=False, higher_is_better=False)
+    assert c["fails"] and not c["holds"] and not c["within"]
+    # (0, 2) against (1): 0 [-1, +1]. A tie holds as "at least as good" but does not clear
+    # the spread; as "better" it fails within it.
+    c = claim([0.0, 2.0], [1.0], strict=False, higher_is_better=False)
+    assert c["holds"] and not c["beyond"]
+    c = claim([0.0, 2.0], [1.0], strict=True)
+    assert c["fails"] and c["within"]
+    # A side with nothing measured neither holds nor fails.
+    c = claim([], [1.0], strict=False)
+    assert not c["holds"] and not c["fails"] and not c["beyond"] and not c["within"]
+
+
 def test_interquartile_mean_by_hand_and_as_rliable():
     from rliable import metrics
 

@@ -8,6 +8,8 @@ no success) are left out of that metric.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 #: Bootstrap resamples (rliable's default is 50,000; 2,000 keeps a table under a second).
@@ -78,3 +80,27 @@ def difference(a, b, reps: int = REPS, seed: int = 0) -> dict[str, float]:
 
     lo, hi = np.percentile(means(x) - means(y), [2.5, 97.5])
     return {"value": float(x.mean() - y.mean()), "ci_low": float(lo), "ci_high": float(hi)}
+
+
+def claim(
+    a, b, strict: bool, higher_is_better: bool = True, reps: int = REPS, seed: int = 0
+) -> dict[str, Any]:
+    """The claim that ``a`` is better than ``b`` on the mean (``strict``) or at least as
+    good, checked with ``difference(a, b)``: its ``value``, ``ci_low`` and ``ci_high`` (of
+    ``mean(a) - mean(b)``); ``holds`` on the means; ``fails``, both sides measured and it
+    does not hold; ``beyond``, the whole CI on the claimed side of 0 (0 itself allowed
+    unless ``strict``); ``within``, it fails with 0 inside the CI (by less than the seeds'
+    spread)."""
+    d = difference(a, b, reps, seed)
+    s = 1.0 if higher_is_better else -1.0
+    v = s * d["value"]
+    edge = min(s * d["ci_low"], s * d["ci_high"])  # the CI's end nearest the other side
+    holds = bool(v > 0.0 if strict else v >= 0.0)
+    fails = bool(np.isfinite(v)) and not holds
+    return {
+        **d,
+        "holds": holds,
+        "fails": fails,
+        "beyond": bool(edge > 0.0 if strict else edge >= 0.0),
+        "within": fails and d["ci_low"] <= 0.0 <= d["ci_high"],
+    }

@@ -27,7 +27,7 @@ from rovernav.evaluation.curves import (
     seed_outcomes,
 )
 from rovernav.evaluation.curves import success_curve as _success_curve
-from rovernav.evaluation.stats import difference, finite_mean
+from rovernav.evaluation.stats import claim, finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
@@ -324,29 +324,28 @@ def ordering_lines(rows: list[dict[str, Any]], cell_list: list[Cell]) -> list[st
     holds = clear = short = noise = 0
 
     def check(table, size, metric, pairs, strict: bool) -> tuple[bool, str]:
-        """Each pair ``(a, b)`` claims ``a > b`` (``strict``) or ``a >= b`` on the means;
-        ``a - b`` and its 95 % bootstrap CI over the seeds (``stats.difference``) say
-        whether a claim that holds clears the seeds' spread (every pair's CI on its side
-        of 0) and whether one that does not fails within it (every failing pair's CI
-        includes 0). Returns whether it holds and the failing pairs' text."""
+        """Each pair ``(a, b)`` claims ``a > b`` (``strict``) or ``a >= b`` on the means
+        (``stats.claim``: ``a - b`` and its 95 % bootstrap CI over the seeds): whether a
+        claim that holds clears the seeds' spread (every pair's CI on its side of 0) and
+        whether one that does not fails within it (every failing pair's CI includes 0).
+        Returns whether it holds and the failing pairs' text."""
         nonlocal holds, clear, short, noise
-        texts, beyond, within = [], True, True
-        for a, b in pairs:
-            d = difference(*(g.get((table, size, x, metric), []) for x in (a, b)))
-            v, lo, hi = (100 * d[k] for k in ("value", "ci_low", "ci_high"))
-            beyond &= lo > 0.0 if strict else lo >= 0.0
-            if (v <= 0.0) if strict else (v < 0.0):
-                within &= lo <= 0.0 <= hi
-                texts.append(
-                    f"{a.upper()} - {b.upper()} {v:+.1f} points, "
-                    f"95 % CI over the seeds [{lo:+.1f}, {hi:+.1f}]"
-                )
-        if not texts:
+        found = [
+            (a, b, claim(*(g.get((table, size, x, metric), []) for x in (a, b)), strict))
+            for a, b in pairs
+        ]
+        failing = [(a, b, c) for a, b, c in found if c["fails"]]
+        if not failing:
             holds += 1
-            clear += beyond
+            clear += all(c["beyond"] for _, _, c in found)
             return True, ""
         short += 1
-        noise += within
+        noise += all(c["within"] for _, _, c in failing)
+        texts = [
+            f"{a.upper()} - {b.upper()} {100 * c['value']:+.1f} points, "
+            f"95 % CI over the seeds [{100 * c['ci_low']:+.1f}, {100 * c['ci_high']:+.1f}]"
+            for a, b, c in failing
+        ]
         return False, f" ({'; '.join(texts)})"
 
     sizes: dict[str, list[str]] = {t: [] for t in ORDER}

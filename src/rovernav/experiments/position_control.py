@@ -184,7 +184,7 @@ from rovernav.envs.sim.sensors import KHEPERA_IV_IR_HALF_ANGLE_DEG
 from rovernav.evaluation.indices import INDEX_KEYS, episode_indices
 from rovernav.evaluation.policy import Policy
 from rovernav.evaluation.rollout import record_episode, rollout
-from rovernav.evaluation.stats import difference, finite_mean
+from rovernav.evaluation.stats import claim, finite_mean
 from rovernav.experiments import report
 from rovernav.experiments.runner import (
     Cell,
@@ -1082,17 +1082,14 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                 d, q, c = means["ddpg", k], means["dqn", k], means[best, k]
                 ok = bool(d <= q < c)  # False when any is NaN
                 held += ok
-                holds += ok
                 diffs = _differences(g, (task, arena), k, best)
                 why = ""
                 if ok:
-                    clear += all(x["clear"] for x in diffs)
+                    clear += all(x["beyond"] for x in diffs)
                 else:
                     failing = [x for x in diffs if x["fails"]]
                     short += 1
-                    noise += bool(failing) and all(
-                        x["ci_low"] <= 0.0 <= x["ci_high"] for x in failing
-                    )
+                    noise += bool(failing) and all(x["within"] for x in failing)
                     why = "".join(
                         f", {x['what']} {x['value']:+.2f} [{x['ci_low']:+.2f}, {x['ci_high']:+.2f}]"
                         for x in failing
@@ -1117,6 +1114,7 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
                 extra = (_paired_time(g, arena), _learned_per_target(g, arena))
                 line += "".join(f" {x}" for x in extra if x)
             lines.append(line)
+            holds += held
     lines.append(
         f"- Beyond the seeds' spread? Of the {holds} lines that hold, {clear} hold with the "
         "95 % bootstrap CIs over the seeds of both differences, DDPG - DQN and DQN - the "
@@ -1128,25 +1126,15 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _differences(g, where: tuple[str, str], k: str, best: str) -> list[dict[str, Any]]:
-    """The two comparisons of ``DDPG <= DQN < best`` on metric ``k``: the difference of
-    means (``DDPG - DQN``, ``DQN - best``) and its 95 % bootstrap CI over the seeds
-    (``stats.difference``), whether it fails on the means (``fails``) and whether its CI
-    lies on the paper's side of 0 (``clear``). A side with no finite value (a table with
-    no learned rows) gives a NaN difference, which neither fails nor clears."""
+    """The two comparisons of ``DDPG <= DQN < best`` on metric ``k`` (lower is better) as
+    ``stats.claim``: the difference of means (``DDPG - DQN``, ``DQN - best``), its 95 %
+    bootstrap CI over the seeds, and whether it fails or clears the seeds' spread. A side
+    with no finite value (a table with no learned rows) neither fails nor clears."""
     side = {m: g.get((*where, m, k), []) for m in ("ddpg", "dqn", best)}
-    out = []
-    for a, b, strict in (("ddpg", "dqn", False), ("dqn", best, True)):
-        x = difference(side[a], side[b])
-        v, hi = x["value"], x["ci_high"]
-        out.append(
-            {
-                "what": f"{LABEL[a]} - {LABEL[b]}",
-                **x,
-                "fails": bool(v >= 0.0 if strict else v > 0.0),
-                "clear": bool(hi < 0.0 if strict else hi <= 0.0),
-            }
-        )
-    return out
+    return [
+        {"what": f"{LABEL[a]} - {LABEL[b]}", **claim(side[a], side[b], strict, False)}
+        for a, b, strict in (("ddpg", "dqn", False), ("dqn", best, True))
+    ]
 
 
 def _target_times(g, arena: str, method: str) -> list[list[float]]:
