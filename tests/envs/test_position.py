@@ -266,6 +266,30 @@ def test_ir_beam_setting_reaches_the_observation():
     assert np.all(seen[20.0] >= seen[0.0]) and seen[20.0].max() > seen[0.0].max() + 0.05
 
 
+@pytest.mark.parametrize("near", [False, True])
+def test_reset_reads_the_ir_ring_at_the_start(near):
+    # reset skips the IR cast when nothing lies within body radius + IR range (0.2704 m)
+    # of the start; its readings must be what the cast gives at the start pose either way.
+    # With a 3 cm circle 0.2 m ahead of the start (0.17 m clear, inside that reach) the
+    # cast runs, and some headings do see it: a sensor facing it reads
+    # (0.2 - (0.17 - 0.0704)) / 0.2 = 0.502 at most.
+    layout = Layout(circles=((0.2, 0.0, 0.03),)) if near else None
+    env = PositionEnv(obstacles=layout or False)
+    params = env.make_params(ir_half_angle=20.0)
+    keys = jax.random.split(jax.random.PRNGKey(3), 64)
+    obs, state = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    want = jax.vmap(lambda p: ir_readings(params.scene, p, 0.2, params.body_radius, 20.0))(
+        state.pose
+    )
+    np.testing.assert_allclose(np.asarray(obs[:, 4:]), np.asarray(want), atol=1e-6)
+    np.testing.assert_array_equal(np.asarray(obs[:, 4:]), np.asarray(state.ir))
+    top = float(np.asarray(want).max())
+    if near:
+        assert 0.3 < top <= (0.2 - (0.17 - 0.0704)) / 0.2 + 1e-5
+    else:
+        assert top == 0.0
+
+
 @pytest.mark.parametrize(
     "overrides, match",
     [

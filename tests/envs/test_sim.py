@@ -10,8 +10,10 @@ import pytest
 from rovernav.envs.sim import (
     KHEPERA_IV_BODY_RADIUS,
     DiffDriveParams,
+    beam_ranges,
     clearance,
     disc_collides,
+    fan_cast,
     integrate_pose,
     ir_ranges,
     ir_readings,
@@ -141,6 +143,62 @@ def test_ray_range_limit_and_nearest_hit():
     assert _cast(s, (0.15, 0), 0.0, 0.2) == pytest.approx(0.15)  # the nearer of two
     assert _cast(s, (0.31, 0), 0.0, 0.1) == pytest.approx(0.1)  # circle at 0.14: capped
     assert _cast(s, (0.31, 0), 0.0, 0.2) == pytest.approx(0.14, rel=1e-5)
+
+
+def test_a_fan_of_rays_from_two_origins_by_hand():
+    # Origins (0, 0) and (0, 0.5); each casts three rays, at 0, 45 and -90 degrees, into a
+    # wall x = 1 (|y| <= 1), a circle r 0.25 at (0, -1) and a box 0.2 m on a side at
+    # (0.4-0.6, 0.4-0.6). From (0, 0): ahead the wall at 1; at 45 deg the box's corner
+    # region: the ray y = x enters the box at x = 0.4, 0.4 sqrt 2 = 0.5657 m; down the
+    # circle's top at y = -0.75, 0.75 m. From (0, 0.5): ahead the box's left face x = 0.4
+    # (y = 0.5 is inside 0.4-0.6), 0.4 m; at 45 deg the line y = x + 0.5 passes above the
+    # box (y = 0.9 at x = 0.4) and above the wall's end (y = 1.5 at x = 1): nothing, the
+    # range 3; down the circle's top again, 1.25 m.
+    scene = make_scene(
+        segments=[[1.0, -1.0, 1.0, 1.0]], circles=[[0.0, -1.0, 0.25]], boxes=[[0.4, 0.4, 0.6, 0.6]]
+    )
+    a = np.deg2rad([0.0, 45.0, -90.0])
+    origins = jnp.array([[0.0, 0.0], [0.0, 0.5]])
+    dx = jnp.asarray(np.tile(np.cos(a), (2, 1)), jnp.float32)
+    dy = jnp.asarray(np.tile(np.sin(a), (2, 1)), jnp.float32)
+    got = np.asarray(fan_cast(scene, origins, dx, dy, 3.0))
+    want = [[1.0, 0.4 * math.sqrt(2.0), 0.75], [0.4, 3.0, 1.25]]
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    # The same rays one at a time through ray_cast.
+    each = ray_cast(scene, jnp.repeat(origins, 3, axis=0), jnp.asarray(np.tile(a, 2)), 3.0)
+    np.testing.assert_allclose(np.asarray(each).reshape(2, 3), got, rtol=1e-6)
+
+
+def test_beams_equal_their_rays_cast_one_by_one():
+    # beam_ranges composes its rays' directions by rotation from one cosine and sine of
+    # the heading; casting each ray at cos(theta + a) one by one must agree to float32
+    # rounding, at random poses in a scene of every kind of obstacle.
+    scene = make_scene(
+        segments=[[-1.2, -1.2, 1.2, -1.2], [1.2, -1.2, 1.2, 1.2]],
+        circles=[[0.3, 0.2, 0.08]],
+        boxes=[[-0.5, 0.1, -0.3, 0.3]],
+    )
+    rng = np.random.default_rng(0)
+    poses = rng.uniform([-1.1, -1.1, -np.pi], [1.1, 1.1, np.pi], (512, 3)).astype(np.float32)
+    angles = np.deg2rad(np.asarray([135.0, 90.0, 45.0, 0.0, -45.0, -90.0, -135.0, 180.0]))
+    spread = np.deg2rad(np.linspace(-20.0, 20.0, 5))
+    got = jax.vmap(lambda p: beam_ranges(scene, p, angles, R, 0.2, 20.0))(jnp.asarray(poses))
+    rel = angles[:, None] + spread[None, :]
+    th = poses[:, 2, None, None] + rel[None]  # (P, 8, 5) float64
+    rim = poses[:, None, :2] + R * np.stack(
+        [np.cos(poses[:, 2, None] + angles), np.sin(poses[:, 2, None] + angles)], -1
+    )
+    origins = np.broadcast_to(rim[:, :, None, :], th.shape + (2,))
+    one_by_one = ray_cast(scene, jnp.asarray(origins), jnp.asarray(th, jnp.float32), 0.2)
+    want = np.asarray(one_by_one).min(-1)
+    assert (want < 0.2).mean() > 0.05  # the poses do see obstacles
+    np.testing.assert_allclose(np.asarray(got), want, atol=2e-6)
+
+
+def test_sensor_angles_must_be_concrete():
+    scene = make_scene(segments=[[1.0, -1.0, 1.0, 1.0]])
+    with pytest.raises(TypeError, match="angles must be concrete"):
+        jax.jit(lambda a: beam_ranges(scene, jnp.zeros(3), a, R, 0.2, 20.0))(jnp.zeros(8))
 
 
 def test_polygons_become_segments():

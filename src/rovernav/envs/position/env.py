@@ -119,7 +119,7 @@ from rovernav.envs.position.layout import (
     layout_scene,
     mirror_axes,
 )
-from rovernav.envs.sim.geometry import Scene, disc_collides
+from rovernav.envs.sim.geometry import Scene, clearance, disc_collides
 from rovernav.envs.sim.kinematics import DiffDriveParams, step_diff_drive, wrap_angle
 from rovernav.envs.sim.sensors import KHEPERA_IV_BODY_RADIUS, ir_readings
 
@@ -418,7 +418,7 @@ class PositionEnv(Env[PositionState, PositionParams]):
         ``pose`` (x, y, heading)."""
         return self._init(params, targets, pose)
 
-    def _init_state(self, params, targets, pose):
+    def _init_state(self, params, targets, pose, ir=None):
         pose = jnp.asarray(pose, jnp.float32).reshape(3)
         targets = jnp.asarray(targets, jnp.float32).reshape(self.n_targets, 2)
         state = PositionState(
@@ -428,9 +428,29 @@ class PositionEnv(Env[PositionState, PositionParams]):
             targets=targets,
             target_index=jnp.int32(0),
             t=jnp.int32(0),
-            ir=self.ir(params, pose),
+            ir=self.ir(params, pose) if ir is None else ir,
         )
         return self.get_obs(state, params), state
+
+    #: Margin (m) by which the start's clearance must exceed body radius + IR range for the
+    #: reset to skip the IR cast (``reset_env``): far above float32 rounding of a hit.
+    _CLEAR_MARGIN = 1e-3
+
+    def _start_ir(self, params: PositionParams, pose: jax.Array) -> jax.Array:
+        """The IR readings at the start pose: all 0 without casting a ray when nothing is
+        within ``body_radius + ir_range`` of the start (every sensor sits on the rim, so
+        nothing is then within its range, whatever the heading), else ``self.ir``.
+
+        The test depends on params alone, not on the random heading, so under ``vmap``
+        over copies that share params ``lax.cond`` stays a branch instead of a select:
+        ``AutoReset`` computes a reset for every copy on every step, and without this it
+        cast the whole IR ring twice a step (``docs/speed.md``, session 41). The readings
+        are the same as ``self.ir``'s (0 exactly: a reading is 0 for ``r >= ir_range``).
+        """
+        start = jnp.stack([params.start_x, params.start_y]).astype(jnp.float32)
+        reach = params.body_radius + params.ir_range + self._CLEAR_MARGIN
+        clear = clearance(params.scene, start) > reach
+        return jax.lax.cond(clear, lambda: jnp.zeros(8, jnp.float32), lambda: self.ir(params, pose))
 
     def reset_env(self, key: jax.Array, params: PositionParams) -> tuple[jax.Array, PositionState]:
         k_head, k_tgt = jax.random.split(key)
@@ -440,7 +460,8 @@ class PositionEnv(Env[PositionState, PositionParams]):
             params.start_heading,
         )
         pose = jnp.stack([params.start_x, params.start_y, heading]).astype(jnp.float32)
-        return self.init_state(params, self._targets(k_tgt, params), pose)
+        targets = self._targets(k_tgt, params)
+        return self._init_state(params, targets, pose, self._start_ir(params, pose))
 
     def step_env(
         self, key: jax.Array, state: PositionState, action: Any, params: PositionParams

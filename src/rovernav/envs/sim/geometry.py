@@ -6,7 +6,8 @@ different obstacle counts can be padded to one shape and vmapped (``pad_scene``,
 ``stack_scenes``). All lengths are metres, all angles radians (world frame, counter-
 clockwise from +x).
 
-Ray casting is closed form (ray-segment, ray-circle and ray-slab intersection), so the
+Ray casting (``ray_cast``; ``fan_cast`` for fans of rays from shared origins) is closed
+form (ray-segment, ray-circle and ray-slab intersection), so the
 returned distance is exact to float precision and costs the same for every ray; there is
 no marching. A ray that starts inside a circle or box returns 0: the sensor is touching
 or inside the obstacle. A ray parallel to a segment misses it (a segment seen edge-on has
@@ -154,15 +155,24 @@ def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
+# Every caster below takes ``F`` ray origins ``(F, 1)`` (px, py) and ``R`` unit directions
+# from each ``(F, R, 1)`` (dx, dy), against the ``N`` elements of one kind in the last axis,
+# and returns ``(F, R)``. A fan of rays from one point (a LiDAR, an IR beam) shares every
+# term that depends on the origin alone (its offset to a segment's start and the cross
+# product with the segment, its offset to a circle's centre and to a box's faces): those
+# are computed once per origin, at ``(F, 1, N)``, not once per ray.
+
+
 def _ray_segments(px, py, dx, dy, scene: Scene) -> jax.Array:
     s = scene.segments
     ax, ay = s[:, 0], s[:, 1]
     ex, ey = s[:, 2] - ax, s[:, 3] - ay
+    wx, wy = (ax - px)[..., None, :], (ay - py)[..., None, :]
+    cwe = _cross(wx, wy, ex, ey)  # origin-only: (F, 1, N)
     denom = _cross(dx, dy, ex, ey)
     ok = jnp.abs(denom) > _EPS
     safe = jnp.where(ok, denom, 1.0)
-    wx, wy = ax - px, ay - py
-    t = _cross(wx, wy, ex, ey) / safe
+    t = cwe / safe
     u = _cross(wx, wy, dx, dy) / safe
     hit = ok & (t >= 0.0) & (u >= 0.0) & (u <= 1.0) & scene.segment_mask
     return jnp.min(jnp.where(hit, t, jnp.inf), axis=-1)
@@ -171,8 +181,9 @@ def _ray_segments(px, py, dx, dy, scene: Scene) -> jax.Array:
 def _ray_circles(px, py, dx, dy, scene: Scene) -> jax.Array:
     c = scene.circles
     ox, oy = px - c[:, 0], py - c[:, 1]
+    cc = (ox * ox + oy * oy - c[:, 2] ** 2)[..., None, :]  # origin-only
+    ox, oy = ox[..., None, :], oy[..., None, :]
     b = dx * ox + dy * oy
-    cc = ox * ox + oy * oy - c[:, 2] ** 2
     disc = b * b - cc
     t_near = -b - jnp.sqrt(jnp.maximum(disc, 0.0))
     inside = cc <= 0.0
@@ -182,11 +193,11 @@ def _ray_circles(px, py, dx, dy, scene: Scene) -> jax.Array:
 
 def _slab(p, d, lo, hi):
     # Entry/exit parameters of the ray along one axis; a parallel ray is inside the slab
-    # for every t or for none.
+    # for every t or for none. ``p`` (F, 1) origins, ``d`` (F, R, 1) directions.
     par = jnp.abs(d) < _EPS
     inv = 1.0 / jnp.where(par, 1.0, d)
-    t0, t1 = (lo - p) * inv, (hi - p) * inv
-    inside = (p >= lo) & (p <= hi)
+    t0, t1 = (lo - p)[..., None, :] * inv, (hi - p)[..., None, :] * inv
+    inside = ((p >= lo) & (p <= hi))[..., None, :]
     near = jnp.where(par, jnp.where(inside, -jnp.inf, jnp.inf), jnp.minimum(t0, t1))
     far = jnp.where(par, jnp.where(inside, jnp.inf, -jnp.inf), jnp.maximum(t0, t1))
     return near, far
@@ -202,20 +213,38 @@ def _ray_boxes(px, py, dx, dy, scene: Scene) -> jax.Array:
 
 
 @jax.jit
+def fan_cast(
+    scene: Scene, origins: jax.Array, dx: jax.Array, dy: jax.Array, max_range: float
+) -> jax.Array:
+    """Exact distance (m) along fans of rays to the nearest obstacle, ``max_range`` if none.
+
+    ``origins``: ``(..., 2)`` one start point (m) per fan; ``dx``, ``dy``: ``(..., R)`` the
+    unit directions of the fan's ``R`` rays (world frame). Returns float32 ``(..., R)`` in
+    ``[0, max_range]``. The terms that depend on a fan's origin alone are computed once
+    per fan (see the casters above), so ``R`` rays from one point cost less than ``R``
+    separate ``ray_cast`` rays; taking directions instead of angles lets a caller that
+    knows its rays' angles relative to a heading compose them by rotation (``sensors``)
+    instead of one cosine and one sine per ray.
+    """
+    origins = jnp.asarray(origins, jnp.float32)
+    px, py = origins[..., 0, None], origins[..., 1, None]
+    dx = jnp.asarray(dx, jnp.float32)[..., None]
+    dy = jnp.asarray(dy, jnp.float32)[..., None]
+    t = jnp.minimum(_ray_segments(px, py, dx, dy, scene), _ray_circles(px, py, dx, dy, scene))
+    t = jnp.minimum(t, _ray_boxes(px, py, dx, dy, scene))
+    return jnp.minimum(t, max_range).astype(jnp.float32)
+
+
+@jax.jit
 def ray_cast(scene: Scene, origins: jax.Array, angles: jax.Array, max_range: float) -> jax.Array:
     """Exact distance (m) along each ray to the nearest obstacle, ``max_range`` if none.
 
     ``origins``: ``(..., 2)`` ray starts (m); ``angles``: ``(...)`` world-frame directions
-    (rad), same leading shape. Returns float32 ``(...)`` in ``[0, max_range]``.
+    (rad), same leading shape. Returns float32 ``(...)`` in ``[0, max_range]``: a fan of
+    one ray per origin (``fan_cast``).
     """
-    origins = jnp.asarray(origins, jnp.float32)
-    angles = jnp.asarray(angles, jnp.float32)
-    # One ray per row against every obstacle in the columns: (R, 1) against (N,).
-    px, py = origins[..., 0, None], origins[..., 1, None]
-    dx, dy = jnp.cos(angles)[..., None], jnp.sin(angles)[..., None]
-    t = jnp.minimum(_ray_segments(px, py, dx, dy, scene), _ray_circles(px, py, dx, dy, scene))
-    t = jnp.minimum(t, _ray_boxes(px, py, dx, dy, scene))
-    return jnp.minimum(t, max_range).astype(jnp.float32)
+    angles = jnp.asarray(angles, jnp.float32)[..., None]
+    return fan_cast(scene, origins, jnp.cos(angles), jnp.sin(angles), max_range)[..., 0]
 
 
 # -- clearance ------------------------------------------------------------------------------

@@ -2,8 +2,9 @@
 
 Sensor rays start on the robot's rim (the sensors sit on the body's edge), point outwards
 along their mounting angle, and return the exact distance to the first obstacle
-(``geometry.ray_cast``). Angles are radians relative to the heading, counter-clockwise
-positive (left of the robot is +90 degrees).
+(``geometry.fan_cast``; each sensor's rays are one fan from its rim point). Angles are
+radians relative to the heading, counter-clockwise positive (left of the robot is +90
+degrees).
 
 Khepera IV infrared ring
     Eight sensors 45 degrees apart, in the order K-Team's library reports them and the
@@ -32,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rovernav.envs.sim.geometry import Scene, ray_cast
+from rovernav.envs.sim.geometry import Scene, fan_cast
 
 #: Mounting angles of the eight Khepera IV IR sensors (degrees from the heading, CCW).
 KHEPERA_IV_IR_ANGLES_DEG = (135.0, 90.0, 45.0, 0.0, -45.0, -90.0, -135.0, 180.0)
@@ -46,55 +47,77 @@ KHEPERA_IV_IR_HALF_ANGLE_DEG = 20.0
 IR_BEAM_RAYS = 5
 
 
-def _rim_points(pose: jax.Array, angles: jax.Array, body_radius: float):
-    """World directions ``(S,)`` of sensors mounted at ``angles`` on a disc robot at
-    ``pose``, and their points ``(S, 2)`` on its rim, where their rays start."""
-    world = pose[2] + jnp.asarray(angles, jnp.float32)
-    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
-    return world, rim
+def _rotate(c, s, ca, sa):
+    """(cos, sin) of ``b + a`` from (cos, sin) of ``b`` and of ``a``, broadcast."""
+    return c * ca - s * sa, s * ca + c * sa
 
 
-@jax.jit
+def _constant_angles(angles, name: str) -> np.ndarray:
+    try:
+        return np.asarray(angles, np.float64).reshape(-1)
+    except jax.errors.TracerArrayConversionError:
+        raise TypeError(
+            f"{name} must be concrete (a tuple or NumPy array of the sensors' mounting "
+            "angles), not a traced array: they are the sensors' fixed geometry"
+        ) from None
+
+
+def _fans(scene: Scene, pose, angles, spread, body_radius, max_range) -> jax.Array:
+    """float32 ``(S, R)``: the ranges along ray ``r`` of sensor ``i``, which sits on the rim
+    of a disc robot at ``pose`` at mounting angle ``angles[i]`` and casts its rays at
+    ``angles[i] + spread[r]`` (both NumPy, rad, relative to the heading).
+
+    One cosine and one sine of the heading, rotated by the rays' relative angles, whose
+    cosines and sines are constants worked out here in float64: a cosine and a sine per
+    ray and step were most of the beam world's step (``docs/speed.md``, session 41).
+    Equal to casting at ``cos(theta + a)`` within float32 rounding (a few 1e-7 m).
+    """
+    rel = angles[:, None] + spread[None, :]
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    ux, uy = _rotate(c, s, np.cos(angles).astype(np.float32), np.sin(angles).astype(np.float32))
+    rim = pose[:2] + body_radius * jnp.stack([ux, uy], axis=-1)
+    dx, dy = _rotate(c, s, np.cos(rel).astype(np.float32), np.sin(rel).astype(np.float32))
+    return fan_cast(scene, rim, dx, dy, max_range)
+
+
 def ring_ranges(
     scene: Scene,
     pose: jax.Array,
-    angles: jax.Array,
+    angles,
     body_radius: float,
     max_range: float,
 ) -> jax.Array:
     """Distances (m) seen by sensors on the rim of a disc robot at ``pose`` (x, y, theta).
 
-    ``angles``: ``(S,)`` mounting angles (rad, relative to the heading). Each ray starts
-    ``body_radius`` from the centre along its angle. Returns float32 ``(S,)`` in
-    ``[0, max_range]``.
+    ``angles``: ``(S,)`` mounting angles (rad, relative to the heading), concrete (a tuple
+    or NumPy array: the sensors' fixed geometry). Each ray starts ``body_radius`` from the
+    centre along its angle. Returns float32 ``(S,)`` in ``[0, max_range]``.
     """
-    world, rim = _rim_points(pose, angles, body_radius)
-    return ray_cast(scene, rim, world, max_range)
+    angles = _constant_angles(angles, "angles")
+    return _fans(scene, pose, angles, np.zeros(1), body_radius, max_range)[:, 0]
 
 
-@partial(jax.jit, static_argnames=("rays",))
 def beam_ranges(
     scene: Scene,
     pose: jax.Array,
-    angles: jax.Array,
+    angles,
     body_radius: float,
     max_range: float,
-    half_angle_deg: float | jax.Array,
+    half_angle_deg: float,
     rays: int = IR_BEAM_RAYS,
 ) -> jax.Array:
     """Distances (m) seen by beam sensors on the rim of a disc robot at ``pose``.
 
-    Like ``ring_ranges``, but each sensor casts ``rays`` rays (static) from its rim point,
-    spread evenly over ``[-half_angle_deg, +half_angle_deg]`` degrees (traced) about its
-    mounting angle, and returns the nearest hit: float32 ``(S,)`` in ``[0, max_range]``.
-    With ``half_angle_deg = 0`` every ray is the mounting ray (``ring_ranges``' value).
+    Like ``ring_ranges``, but each sensor casts ``rays`` rays from its rim point, spread
+    evenly over ``[-half_angle_deg, +half_angle_deg]`` degrees (a Python float, as the
+    angles are concrete) about its mounting angle, and returns the nearest hit: float32
+    ``(S,)`` in ``[0, max_range]``. With ``half_angle_deg = 0`` every ray is the mounting
+    ray (``ring_ranges``' value). A sensor's rays are one fan (``geometry.fan_cast``).
     """
-    world, rim = _rim_points(pose, angles, body_radius)
-    half = jnp.asarray(half_angle_deg, jnp.float32)
-    spread = jnp.deg2rad(jnp.linspace(-half, half, rays, dtype=jnp.float32))
-    directions = world[:, None] + spread[None, :]
-    origins = jnp.broadcast_to(rim[:, None, :], directions.shape + (2,))
-    return ray_cast(scene, origins, directions, max_range).min(axis=-1)
+    angles = _constant_angles(angles, "angles")
+    half = float(half_angle_deg)
+    spread = np.deg2rad(np.linspace(-half, half, int(rays)))
+    return _fans(scene, pose, angles, spread, body_radius, max_range).min(axis=-1)
 
 
 def ir_ranges(
@@ -107,7 +130,7 @@ def ir_ranges(
     """float32 ``(8,)``: distance (m) from each Khepera IV IR sensor to the nearest
     obstacle on its ray (``half_angle_deg`` 0) or in its beam (``beam_ranges``), ``ir_range``
     when nothing is in range. ``half_angle_deg`` is a Python float: it picks the program."""
-    angles = jnp.deg2rad(jnp.asarray(KHEPERA_IV_IR_ANGLES_DEG, jnp.float32))
+    angles = np.deg2rad(np.asarray(KHEPERA_IV_IR_ANGLES_DEG, np.float64))
     if float(half_angle_deg) == 0.0:
         return ring_ranges(scene, pose, angles, body_radius, ir_range)
     return beam_ranges(scene, pose, angles, body_radius, ir_range, float(half_angle_deg))
@@ -153,5 +176,5 @@ def lidar_scan(
     ``fov`` and ``n_beams`` are static (they shape the output). ``body_radius`` > 0 puts
     the scanner's rays on the rim of a disc robot instead of its centre.
     """
-    angles = jnp.asarray(lidar_angles(fov, n_beams))
+    angles = lidar_angles(fov, n_beams)
     return ring_ranges(scene, pose, angles, body_radius, max_range)
