@@ -170,9 +170,9 @@ def test_a_fan_of_rays_from_two_origins_by_hand():
 
 
 def test_beams_equal_their_rays_cast_one_by_one():
-    # beam_ranges composes its rays' directions by rotation from one cosine and sine of
-    # the heading; casting each ray at cos(theta + a) one by one must agree to float32
-    # rounding, at random poses in a scene of every kind of obstacle.
+    # beam_ranges casts each sensor's rays as one fan (fan_cast, which shares the terms of
+    # the rim point); casting each ray on its own (ray_cast, angles in float64) must agree
+    # to float32 rounding, at random poses in a scene of every kind of obstacle.
     scene = make_scene(
         segments=[[-1.2, -1.2, 1.2, -1.2], [1.2, -1.2, 1.2, 1.2]],
         circles=[[0.3, 0.2, 0.08]],
@@ -193,12 +193,6 @@ def test_beams_equal_their_rays_cast_one_by_one():
     want = np.asarray(one_by_one).min(-1)
     assert (want < 0.2).mean() > 0.05  # the poses do see obstacles
     np.testing.assert_allclose(np.asarray(got), want, atol=2e-6)
-
-
-def test_sensor_angles_must_be_concrete():
-    scene = make_scene(segments=[[1.0, -1.0, 1.0, 1.0]])
-    with pytest.raises(TypeError, match="angles must be concrete"):
-        jax.jit(lambda a: beam_ranges(scene, jnp.zeros(3), a, R, 0.2, 20.0))(jnp.zeros(8))
 
 
 def test_polygons_become_segments():

@@ -47,77 +47,65 @@ KHEPERA_IV_IR_HALF_ANGLE_DEG = 20.0
 IR_BEAM_RAYS = 5
 
 
-def _rotate(c, s, ca, sa):
-    """(cos, sin) of ``b + a`` from (cos, sin) of ``b`` and of ``a``, broadcast."""
-    return c * ca - s * sa, s * ca + c * sa
+def _rim_points(pose: jax.Array, angles: jax.Array, body_radius: float):
+    """World directions ``(S,)`` of sensors mounted at ``angles`` on a disc robot at
+    ``pose``, and their points ``(S, 2)`` on its rim, where their rays start."""
+    world = pose[2] + jnp.asarray(angles, jnp.float32)
+    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    return world, rim
 
 
-def _constant_angles(angles, name: str) -> np.ndarray:
-    try:
-        return np.asarray(angles, np.float64).reshape(-1)
-    except jax.errors.TracerArrayConversionError:
-        raise TypeError(
-            f"{name} must be concrete (a tuple or NumPy array of the sensors' mounting "
-            "angles), not a traced array: they are the sensors' fixed geometry"
-        ) from None
-
-
-def _fans(scene: Scene, pose, angles, spread, body_radius, max_range) -> jax.Array:
-    """float32 ``(S, R)``: the ranges along ray ``r`` of sensor ``i``, which sits on the rim
-    of a disc robot at ``pose`` at mounting angle ``angles[i]`` and casts its rays at
-    ``angles[i] + spread[r]`` (both NumPy, rad, relative to the heading).
-
-    One cosine and one sine of the heading, rotated by the rays' relative angles, whose
-    cosines and sines are constants worked out here in float64: a cosine and a sine per
-    ray and step were most of the beam world's step (``docs/speed.md``, session 41).
-    Equal to casting at ``cos(theta + a)`` within float32 rounding (a few 1e-7 m).
-    """
-    rel = angles[:, None] + spread[None, :]
-    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
-    ux, uy = _rotate(c, s, np.cos(angles).astype(np.float32), np.sin(angles).astype(np.float32))
-    rim = pose[:2] + body_radius * jnp.stack([ux, uy], axis=-1)
-    dx, dy = _rotate(c, s, np.cos(rel).astype(np.float32), np.sin(rel).astype(np.float32))
-    return fan_cast(scene, rim, dx, dy, max_range)
-
-
+@jax.jit
 def ring_ranges(
     scene: Scene,
     pose: jax.Array,
-    angles,
+    angles: jax.Array,
     body_radius: float,
     max_range: float,
 ) -> jax.Array:
     """Distances (m) seen by sensors on the rim of a disc robot at ``pose`` (x, y, theta).
 
-    ``angles``: ``(S,)`` mounting angles (rad, relative to the heading), concrete (a tuple
-    or NumPy array: the sensors' fixed geometry). Each ray starts ``body_radius`` from the
-    centre along its angle. Returns float32 ``(S,)`` in ``[0, max_range]``.
+    ``angles``: ``(S,)`` mounting angles (rad, relative to the heading). Each ray starts
+    ``body_radius`` from the centre along its angle. Returns float32 ``(S,)`` in
+    ``[0, max_range]``.
     """
-    angles = _constant_angles(angles, "angles")
-    return _fans(scene, pose, angles, np.zeros(1), body_radius, max_range)[:, 0]
+    world, rim = _rim_points(pose, angles, body_radius)
+    dx, dy = jnp.cos(world)[:, None], jnp.sin(world)[:, None]
+    return fan_cast(scene, rim, dx, dy, max_range)[:, 0]
 
 
+@partial(jax.jit, static_argnames=("rays",))
 def beam_ranges(
     scene: Scene,
     pose: jax.Array,
-    angles,
+    angles: jax.Array,
     body_radius: float,
     max_range: float,
-    half_angle_deg: float,
+    half_angle_deg: float | jax.Array,
     rays: int = IR_BEAM_RAYS,
 ) -> jax.Array:
     """Distances (m) seen by beam sensors on the rim of a disc robot at ``pose``.
 
-    Like ``ring_ranges``, but each sensor casts ``rays`` rays from its rim point, spread
-    evenly over ``[-half_angle_deg, +half_angle_deg]`` degrees (a Python float, as the
-    angles are concrete) about its mounting angle, and returns the nearest hit: float32
-    ``(S,)`` in ``[0, max_range]``. With ``half_angle_deg = 0`` every ray is the mounting
-    ray (``ring_ranges``' value). A sensor's rays are one fan (``geometry.fan_cast``).
+    Like ``ring_ranges``, but each sensor casts ``rays`` rays (static) from its rim point,
+    spread evenly over ``[-half_angle_deg, +half_angle_deg]`` degrees (traced) about its
+    mounting angle, and returns the nearest hit: float32 ``(S,)`` in ``[0, max_range]``.
+    With ``half_angle_deg = 0`` every ray is the mounting ray (``ring_ranges``' value).
+    A sensor's rays are one fan from its rim point (``geometry.fan_cast``), which works
+    out the terms that depend on the rim point alone once per sensor instead of once per
+    ray.
+
+    Each ray's direction is still one cosine and one sine of its own angle, not the
+    sensor's axis rotated by the spread (one cosine and sine of the heading for all 40
+    rays, and 2.5 times faster again): the rotation rounds differently, by a few 1e-7 m,
+    and that alone moved 12 of the position study's 30 ordering lines (``docs/results.md``,
+    session 41), so the cheaper form would have changed every figure the study reports.
     """
-    angles = _constant_angles(angles, "angles")
-    half = float(half_angle_deg)
-    spread = np.deg2rad(np.linspace(-half, half, int(rays)))
-    return _fans(scene, pose, angles, spread, body_radius, max_range).min(axis=-1)
+    world, rim = _rim_points(pose, angles, body_radius)
+    half = jnp.asarray(half_angle_deg, jnp.float32)
+    spread = jnp.deg2rad(jnp.linspace(-half, half, rays, dtype=jnp.float32))
+    directions = world[:, None] + spread[None, :]
+    dx, dy = jnp.cos(directions), jnp.sin(directions)
+    return fan_cast(scene, rim, dx, dy, max_range).min(axis=-1)
 
 
 def ir_ranges(
@@ -130,7 +118,7 @@ def ir_ranges(
     """float32 ``(8,)``: distance (m) from each Khepera IV IR sensor to the nearest
     obstacle on its ray (``half_angle_deg`` 0) or in its beam (``beam_ranges``), ``ir_range``
     when nothing is in range. ``half_angle_deg`` is a Python float: it picks the program."""
-    angles = np.deg2rad(np.asarray(KHEPERA_IV_IR_ANGLES_DEG, np.float64))
+    angles = jnp.deg2rad(jnp.asarray(KHEPERA_IV_IR_ANGLES_DEG, jnp.float32))
     if float(half_angle_deg) == 0.0:
         return ring_ranges(scene, pose, angles, body_radius, ir_range)
     return beam_ranges(scene, pose, angles, body_radius, ir_range, float(half_angle_deg))
@@ -176,5 +164,5 @@ def lidar_scan(
     ``fov`` and ``n_beams`` are static (they shape the output). ``body_radius`` > 0 puts
     the scanner's rays on the rim of a disc robot instead of its centre.
     """
-    angles = lidar_angles(fov, n_beams)
+    angles = jnp.asarray(lidar_angles(fov, n_beams))
     return ring_ranges(scene, pose, angles, body_radius, max_range)
