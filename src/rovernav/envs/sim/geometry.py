@@ -7,10 +7,10 @@ different obstacle counts can be padded to one shape and vmapped (``pad_scene``,
 clockwise from +x).
 
 Ray casting (``ray_cast``; ``fan_cast`` for fans of rays from shared origins) is closed
-form (ray-segment, ray-circle and ray-slab intersection), so the
-returned distance is exact to float precision and costs the same for every ray; there is
-no marching. A ray that starts inside a circle or box returns 0: the sensor is touching
-or inside the obstacle. A ray parallel to a segment misses it (a segment seen edge-on has
+form (ray-segment, ray-circle and ray-slab intersection), so the returned distance is
+exact to float precision and costs the same for every ray; there is no marching. A ray
+that starts inside a circle or box returns 0: the sensor is touching or inside the
+obstacle. A ray parallel to a segment misses it (a segment seen edge-on has
 no width; the segments that meet it at its ends catch such rays).
 
 The query functions are jitted (one compile per scene shape), so eager callers such as
@@ -222,9 +222,8 @@ def fan_cast(
     unit directions of the fan's ``R`` rays (world frame). Returns float32 ``(..., R)`` in
     ``[0, max_range]``. The terms that depend on a fan's origin alone are computed once
     per fan (see the casters above), so ``R`` rays from one point cost less than ``R``
-    separate ``ray_cast`` rays; taking directions instead of angles lets a caller that
-    knows its rays' angles relative to a heading compose them by rotation (``sensors``)
-    instead of one cosine and one sine per ray.
+    separate ``ray_cast`` rays, with the same float32 operations on every ray, hence the
+    same distances to the bit.
     """
     origins = jnp.asarray(origins, jnp.float32)
     px, py = origins[..., 0, None], origins[..., 1, None]

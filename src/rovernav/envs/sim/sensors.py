@@ -96,9 +96,10 @@ def beam_ranges(
 
     Each ray's direction is still one cosine and one sine of its own angle, not the
     sensor's axis rotated by the spread (one cosine and sine of the heading for all 40
-    rays, and 2.5 times faster again): the rotation rounds differently, by a few 1e-7 m,
-    and that alone moved 12 of the position study's 30 ordering lines (``docs/results.md``,
-    session 41), so the cheaper form would have changed every figure the study reports.
+    rays: about twice the beam world's throughput): the rotation rounds differently, by
+    up to 3.5e-6 m, and that alone moved 12 of the position study's 30 ordering lines
+    (``docs/results.md``, session 41), so it would have changed every figure the study
+    reports.
     """
     world, rim = _rim_points(pose, angles, body_radius)
     half = jnp.asarray(half_angle_deg, jnp.float32)
