@@ -1080,9 +1080,10 @@ def ordering_lines(rows: list[dict[str, Any]]) -> list[str]:
             for k in metrics:
                 best = min(CLASSICAL[arena], key=lambda m, k=k: _nan_high(means[m, k]))
                 d, q, c = means["ddpg", k], means["dqn", k], means[best, k]
-                ok = bool(d <= q < c)  # False when any is NaN
-                held += ok
                 diffs = _differences(g, (task, arena), k, best)
+                # d <= q < c on the means, as the claims decide it (False when any is NaN).
+                ok = all(x["holds"] for x in diffs)
+                held += ok
                 why = ""
                 if ok:
                     clear += all(x["beyond"] for x in diffs)

@@ -49,10 +49,11 @@ IR_BEAM_RAYS = 5
 
 def _rim_points(pose: jax.Array, angles: jax.Array, body_radius: float):
     """World directions ``(S,)`` of sensors mounted at ``angles`` on a disc robot at
-    ``pose``, and their points ``(S, 2)`` on its rim, where their rays start."""
+    ``pose``, their unit axes ``(S, 2)`` and their points ``(S, 2)`` on its rim, where
+    their rays start."""
     world = pose[2] + jnp.asarray(angles, jnp.float32)
-    rim = pose[:2] + body_radius * jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
-    return world, rim
+    axes = jnp.stack([jnp.cos(world), jnp.sin(world)], axis=-1)
+    return world, axes, pose[:2] + body_radius * axes
 
 
 @jax.jit
@@ -69,9 +70,8 @@ def ring_ranges(
     ``body_radius`` from the centre along its angle. Returns float32 ``(S,)`` in
     ``[0, max_range]``.
     """
-    world, rim = _rim_points(pose, angles, body_radius)
-    dx, dy = jnp.cos(world)[:, None], jnp.sin(world)[:, None]
-    return fan_cast(scene, rim, dx, dy, max_range)[:, 0]
+    _, axes, rim = _rim_points(pose, angles, body_radius)
+    return fan_cast(scene, rim, axes[:, :1], axes[:, 1:], max_range)[:, 0]
 
 
 @partial(jax.jit, static_argnames=("rays",))
@@ -101,7 +101,7 @@ def beam_ranges(
     (``docs/results.md``, session 41), so it would have changed every figure the study
     reports.
     """
-    world, rim = _rim_points(pose, angles, body_radius)
+    world, _, rim = _rim_points(pose, angles, body_radius)
     half = jnp.asarray(half_angle_deg, jnp.float32)
     spread = jnp.deg2rad(jnp.linspace(-half, half, rays, dtype=jnp.float32))
     directions = world[:, None] + spread[None, :]
